@@ -1,0 +1,15 @@
+//! quatrace: an offline ray tracer whose cameras and instances are oriented by quaternions and whose
+//! perspective is Ron Goldman's quaternion sandwich (see MATH.md in the project's shared folder).
+//!
+//! Layout: [`quat`] (mass-points and sandwiches) → [`camera`] (rays and projection) →
+//! [`scene`] (TOML/OBJ loading) → [`transform`] (instances) → [`accel`] (two-level obvhs BVH) →
+//! [`render`] (tiles, shading, depth) → [`film`] (EXR/PNG output) → [`cli`] (the command line).
+
+pub mod accel;
+pub mod camera;
+pub mod cli;
+pub mod film;
+pub mod quat;
+pub mod render;
+pub mod scene;
+pub mod transform;

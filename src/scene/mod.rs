@@ -1,0 +1,251 @@
+//! Scene loading: the TOML scene format, OBJ meshes, built-in meshes, and validation that names the
+//! file and the field or line of every problem.
+//!
+//! ```toml
+//! [camera]
+//! position = [0.0, 1.0, 5.0]
+//! rotation = [0.0, 0.0, 0.0, 1.0]   # [x, y, z, w]; or look_at = [..] with up = [..]; or axis + angle_deg
+//! fov_y_deg = 45.0                  # vertical field of view, (0, 180); default 45
+//! theta_deg = 90.0                  # sandwich angle θ in (0, 180); default 90
+//! [image]
+//! width = 640                       # default 640
+//! height = 480                      # default 480
+//! [[mesh]]
+//! name = "bunny"
+//! path = "meshes/bunny.obj"         # relative to the scene file; or builtin = "cube" | "plane" | "sphere" | "torus"
+//! color = [0.8, 0.7, 0.6]           # optional base colour (default: the OBJ's first Kd, else grey)
+//! [[instance]]
+//! mesh = "bunny"
+//! translation = [0.0, 0.0, 0.0]
+//! rotation = [0.0, 0.0, 0.0, 1.0]   # same forms as the camera
+//! scale = [1.0, 1.0, 1.0]           # or one number
+//! color = [1.0, 0.2, 0.2]           # optional, overrides the mesh colour
+//! ```
+//! Without a `[camera]`, a camera is placed that frames the scene's bounding box.
+
+mod builtin;
+mod obj;
+mod spec;
+
+use crate::camera::Camera;
+use crate::transform::InstanceTransform;
+use glam::{DVec3, Vec3};
+use std::path::{Path, PathBuf};
+
+pub use spec::{check_image_size, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE};
+
+/// Coordinates (after instancing) are limited to this magnitude so that the `f32` traversal and the
+/// products in the watertight test stay finite.
+pub const MAX_COORDINATE: f64 = 1e15;
+
+/// The built-in default scene (rendered when no scene is given).
+pub const DEFAULT_SCENE: &str = include_str!("default.toml");
+
+/// A problem with a scene, located in its file.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {location}: {message}", file.display())]
+pub struct SceneError {
+    /// The file the problem is in.
+    pub file: PathBuf,
+    /// The field path (`camera.fov_y_deg`, `instance[3].rotation`) or `line N`.
+    pub location: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl SceneError {
+    pub(crate) fn new(
+        file: &Path,
+        location: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        Self {
+            file: file.to_path_buf(),
+            location: location.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// A triangle mesh in its local space.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mesh {
+    /// The name instances refer to.
+    pub name: String,
+    /// Vertex positions.
+    pub positions: Vec<Vec3>,
+    /// Triangles as vertex indices, in the OBJ's face order (after triangulation).
+    pub triangles: Vec<[u32; 3]>,
+    /// Base colour (linear RGB).
+    pub color: Vec3,
+}
+
+impl Mesh {
+    /// The three vertices of triangle `i`.
+    pub fn triangle_vertices(&self, i: usize) -> [Vec3; 3] {
+        self.triangles[i].map(|v| self.positions[v as usize])
+    }
+
+    /// True when triangle `i` has zero area (coincident or collinear vertices), in exact arithmetic
+    /// on its `f32` coordinates (`f64` holds their differences' products exactly enough to decide).
+    pub fn is_degenerate(&self, i: usize) -> bool {
+        let [a, b, c] = self.triangle_vertices(i).map(|v| v.as_dvec3());
+        (b - a).cross(c - a) == DVec3::ZERO
+    }
+
+    /// Number of degenerate triangles.
+    pub fn degenerate_count(&self) -> usize {
+        (0..self.triangles.len())
+            .filter(|&i| self.is_degenerate(i))
+            .count()
+    }
+
+    /// Local bounding box of the referenced vertices, `(min, max)`.
+    pub fn bounds(&self) -> (DVec3, DVec3) {
+        self.triangles.iter().flatten().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), &v| {
+                let p = self.positions[v as usize].as_dvec3();
+                (lo.min(p), hi.max(p))
+            },
+        )
+    }
+}
+
+/// One placed copy of a mesh.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Instance {
+    /// Index into [`Scene::meshes`].
+    pub mesh: usize,
+    /// Where it sits in the world.
+    pub transform: InstanceTransform,
+    /// Base colour (linear RGB).
+    pub color: Vec3,
+}
+
+/// A loaded, validated scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub camera: Camera,
+    pub meshes: Vec<Mesh>,
+    pub instances: Vec<Instance>,
+    /// Recoverable problems, each reported once (renormalised quaternions, degenerate triangles).
+    pub warnings: Vec<String>,
+}
+
+impl Scene {
+    /// Loads a scene file: TOML, or a bare `.obj` (framed by an automatic camera).
+    pub fn load(path: &Path) -> Result<Self, SceneError> {
+        let is_obj = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+        if is_obj {
+            return Self::from_obj(path);
+        }
+        let text = std::fs::read(path)
+            .map_err(|e| SceneError::new(path, "file", format!("cannot read the scene: {e}")))?;
+        let text = String::from_utf8(text).map_err(|e| {
+            SceneError::new(
+                path,
+                "file",
+                format!(
+                    "not UTF-8 text (byte {}): is this a TOML scene?",
+                    e.utf8_error().valid_up_to()
+                ),
+            )
+        })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        spec::parse(&text, path, base)
+    }
+
+    /// The built-in default scene.
+    pub fn default_scene() -> Result<Self, SceneError> {
+        spec::parse(
+            DEFAULT_SCENE,
+            Path::new("<built-in default scene>"),
+            Path::new("."),
+        )
+    }
+
+    /// A bare OBJ: one instance at the origin, a camera framing its bounding box.
+    fn from_obj(path: &Path) -> Result<Self, SceneError> {
+        let name = path
+            .file_stem()
+            .map_or("mesh".into(), |s| s.to_string_lossy().into_owned());
+        let mesh = obj::load(path, &name)?;
+        let mut warnings = Vec::new();
+        obj::check_mesh(&mesh, path, &name, &mut warnings)?;
+        let instances = vec![Instance {
+            mesh: 0,
+            transform: InstanceTransform::default(),
+            color: mesh.color,
+        }];
+        let meshes = vec![mesh];
+        let camera = framing_camera(&meshes, &instances, 640, 480);
+        Ok(Self {
+            camera,
+            meshes,
+            instances,
+            warnings,
+        })
+    }
+
+    /// Total triangles over all instances (what the renderer sees).
+    pub fn instanced_triangle_count(&self) -> usize {
+        self.instances
+            .iter()
+            .map(|i| self.meshes[i.mesh].triangles.len())
+            .sum()
+    }
+
+    /// The world-space bounding box of all instances, `(min, max)`.
+    pub fn world_bounds(&self) -> (DVec3, DVec3) {
+        world_bounds(&self.meshes, &self.instances)
+    }
+}
+
+fn world_bounds(meshes: &[Mesh], instances: &[Instance]) -> (DVec3, DVec3) {
+    let mut lo = DVec3::splat(f64::INFINITY);
+    let mut hi = DVec3::splat(f64::NEG_INFINITY);
+    for inst in instances {
+        let mesh = &meshes[inst.mesh];
+        for &v in mesh.triangles.iter().flatten() {
+            let p = inst
+                .transform
+                .world_from_local_point(mesh.positions[v as usize].as_dvec3());
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+    }
+    (lo, hi)
+}
+
+/// A camera that frames the bounding sphere of the scene, looking at its centre from the front,
+/// a little above and to the right, with a 45° vertical field of view.
+pub fn framing_camera(meshes: &[Mesh], instances: &[Instance], width: u32, height: u32) -> Camera {
+    let fov_y = 45f64.to_radians();
+    let (lo, hi) = world_bounds(meshes, instances);
+    let (centre, radius) = if lo.x <= hi.x {
+        ((lo + hi) / 2.0, ((hi - lo).length() / 2.0).max(1e-6))
+    } else {
+        (DVec3::ZERO, 1.0)
+    };
+    let aspect = f64::from(width) / f64::from(height);
+    let half_fov = (fov_y / 2.0).min(((fov_y / 2.0).tan() * aspect).atan());
+    let distance = radius / half_fov.sin() * 1.05;
+    let direction = DVec3::new(0.45, 0.35, 1.0).normalize();
+    let position = centre + direction * distance;
+    let orientation = crate::camera::look_at_orientation(position, centre, DVec3::Y)
+        .unwrap_or(crate::quat::Quaternion::IDENTITY);
+    Camera::new(
+        position,
+        orientation,
+        fov_y,
+        90f64.to_radians(),
+        width,
+        height,
+    )
+}
+
+#[cfg(test)]
+mod tests;

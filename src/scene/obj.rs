@@ -1,0 +1,249 @@
+//! OBJ/MTL meshes through tobj (triangulated), with checks that locate problems by file and line.
+
+use super::{Mesh, SceneError, MAX_COORDINATE};
+use glam::Vec3;
+use std::path::Path;
+
+/// tobj's options: triangulate polygons, keep OBJ face order, drop points and lines.
+const LOAD_OPTIONS: tobj::LoadOptions = tobj::LoadOptions {
+    single_index: false,
+    triangulate: true,
+    ignore_points: true,
+    ignore_lines: true,
+};
+
+/// Loads an OBJ as one mesh (all its objects and groups merged, in file order). The colour is the
+/// `Kd` of the first material that has one, else grey.
+pub fn load(path: &Path, name: &str) -> Result<Mesh, SceneError> {
+    if !path.is_file() {
+        let what = if path.exists() {
+            "is not a file"
+        } else {
+            "does not exist"
+        };
+        return Err(SceneError::new(
+            path,
+            "file",
+            format!("mesh '{name}': the OBJ {what}"),
+        ));
+    }
+    let (models, materials) =
+        tobj::load_obj(path, &LOAD_OPTIONS).map_err(|e| obj_error(path, e))?;
+    let mut positions = Vec::new();
+    let mut triangles = Vec::new();
+    for model in &models {
+        let base = positions.len() as u32;
+        positions.extend(
+            model
+                .mesh
+                .positions
+                .chunks_exact(3)
+                .map(|p| Vec3::new(p[0], p[1], p[2])),
+        );
+        triangles.extend(
+            model
+                .mesh
+                .indices
+                .chunks_exact(3)
+                .map(|t| [base + t[0], base + t[1], base + t[2]]),
+        );
+    }
+    let color = materials
+        .ok()
+        .and_then(|m| m.iter().find_map(|m| m.diffuse))
+        .map_or(Vec3::splat(0.8), Vec3::from);
+    Ok(Mesh {
+        name: name.to_string(),
+        positions,
+        triangles,
+        color,
+    })
+}
+
+/// Validates a loaded mesh: not empty, finite coordinates within range, indices in range. Degenerate
+/// triangles are counted once into `warnings` (they are kept out of the BVH).
+pub fn check_mesh(
+    mesh: &Mesh,
+    path: &Path,
+    name: &str,
+    warnings: &mut Vec<String>,
+) -> Result<(), SceneError> {
+    if mesh.triangles.is_empty() {
+        return Err(SceneError::new(
+            path,
+            "file",
+            format!("mesh '{name}' has no triangles (faces need at least 3 vertices)"),
+        ));
+    }
+    if let Some(v) = mesh
+        .positions
+        .iter()
+        .position(|p| !p.is_finite() || f64::from(p.abs().max_element()) > MAX_COORDINATE)
+    {
+        let line = locate_vertex_line(path, v);
+        return Err(SceneError::new(
+            path,
+            line.map_or(format!("vertex {}", v + 1), |l| format!("line {l}")),
+            format!(
+                "vertex {} is {}: coordinates must be finite and at most {MAX_COORDINATE:e} in magnitude",
+                v + 1,
+                mesh.positions[v]
+            ),
+        ));
+    }
+    if let Some(t) = mesh
+        .triangles
+        .iter()
+        .position(|t| t.iter().any(|&i| i as usize >= mesh.positions.len()))
+    {
+        return Err(SceneError::new(
+            path,
+            format!("triangle {t}"),
+            "refers to a vertex that does not exist",
+        ));
+    }
+    let degenerate = mesh.degenerate_count();
+    if degenerate > 0 {
+        warnings.push(format!(
+            "{}: mesh '{name}': {degenerate} degenerate (zero-area) triangle{} skipped",
+            path.display(),
+            if degenerate == 1 { "" } else { "s" }
+        ));
+    }
+    Ok(())
+}
+
+/// Turns a tobj error into one that names the line, found by rescanning the file for the first
+/// line of the kind the error concerns.
+fn obj_error(path: &Path, error: tobj::LoadError) -> SceneError {
+    let text = std::fs::read(path).unwrap_or_default();
+    let text = String::from_utf8_lossy(&text);
+    let line = first_bad_line(&text, error);
+    let location = line.map_or("file".to_string(), |(n, _)| format!("line {n}"));
+    let shown = line.map_or(String::new(), |(_, l)| {
+        let l: String = l.chars().take(80).collect();
+        format!(": `{l}`")
+    });
+    SceneError::new(path, location, format!("invalid OBJ ({error}){shown}"))
+}
+
+/// The first line (1-based, with its text) that explains a tobj error, if one can be found.
+fn first_bad_line(text: &str, error: tobj::LoadError) -> Option<(usize, &str)> {
+    use tobj::LoadError as E;
+    let mut counts = [0usize; 3]; // v, vt, vn seen so far
+    for (n, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        let keyword = words.next().unwrap_or("");
+        let bad = match (keyword, error) {
+            ("v", E::PositionParseError) => !floats_ok(words, 3, 7),
+            ("vt", E::TexcoordParseError) => !floats_ok(words, 1, 3),
+            ("vn", E::NormalParseError) => !floats_ok(words, 3, 3),
+            ("f", E::FaceParseError | E::InvalidPolygon)
+            | (
+                "f",
+                E::FaceVertexOutOfBounds | E::FaceTexCoordOutOfBounds | E::FaceNormalOutOfBounds,
+            ) => !face_ok(words, &counts),
+            ("v" | "vt" | "vn" | "f", _) => false,
+            (_, E::UnrecognizedCharacter) => {
+                !keyword.is_empty()
+                    && !keyword.starts_with('#')
+                    && !KNOWN_KEYWORDS.contains(&keyword)
+            }
+            _ => false,
+        };
+        if bad {
+            return Some((n + 1, line));
+        }
+        match keyword {
+            "v" => counts[0] += 1,
+            "vt" => counts[1] += 1,
+            "vn" => counts[2] += 1,
+            _ => {}
+        }
+    }
+    None
+}
+
+const KNOWN_KEYWORDS: [&str; 12] = [
+    "v", "vt", "vn", "f", "l", "p", "o", "g", "s", "mtllib", "usemtl", "vp",
+];
+
+fn floats_ok<'a>(words: impl Iterator<Item = &'a str>, min: usize, max: usize) -> bool {
+    let mut count = 0;
+    for w in words {
+        if w.parse::<f32>().is_err() {
+            return false;
+        }
+        count += 1;
+    }
+    (min..=max).contains(&count)
+}
+
+/// A face has at least 3 corners, each `v`, `v/vt`, `v//vn` or `v/vt/vn` with in-range indices
+/// (1-based, or negative counting back from the last one defined).
+fn face_ok<'a>(words: impl Iterator<Item = &'a str>, counts: &[usize; 3]) -> bool {
+    let mut corners = 0;
+    for corner in words {
+        corners += 1;
+        for (k, index) in corner.split('/').enumerate() {
+            if k > 2 {
+                return false;
+            }
+            if index.is_empty() && k > 0 {
+                continue;
+            }
+            let Ok(i) = index.parse::<i64>() else {
+                return false;
+            };
+            let in_range = if i > 0 {
+                (i as usize) <= counts[k]
+            } else {
+                i < 0 && i.unsigned_abs() as usize <= counts[k]
+            };
+            if !in_range {
+                return false;
+            }
+        }
+    }
+    corners >= 3
+}
+
+/// The line of the `index`-th (0-based) `v` statement, for errors about a vertex.
+fn locate_vertex_line(path: &Path, index: usize) -> Option<usize> {
+    let text = std::fs::read(path).ok()?;
+    String::from_utf8_lossy(&text)
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| l.split_whitespace().next() == Some("v"))
+        .nth(index)
+        .map(|(n, _)| n + 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_lines_are_located() {
+        let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n";
+        assert_eq!(
+            first_bad_line(text, tobj::LoadError::FaceVertexOutOfBounds).map(|l| l.0),
+            Some(5)
+        );
+        let text = "v 0 0 0\nv 1 x 0\n";
+        assert_eq!(
+            first_bad_line(text, tobj::LoadError::PositionParseError).map(|l| l.0),
+            Some(2)
+        );
+        let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -4\n";
+        assert_eq!(
+            first_bad_line(text, tobj::LoadError::FaceVertexOutOfBounds).map(|l| l.0),
+            Some(4)
+        );
+        let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n";
+        assert_eq!(
+            first_bad_line(text, tobj::LoadError::FaceVertexOutOfBounds).map(|l| l.0),
+            Some(4)
+        );
+    }
+}

@@ -1,0 +1,527 @@
+//! The TOML scene format (see the module docs of `scene`) and its validation into a [`Scene`].
+
+use super::{builtin, framing_camera, obj, Instance, Mesh, Scene, SceneError, MAX_COORDINATE};
+use crate::camera::{look_at_orientation, Camera, LookAtError};
+use crate::quat::Quaternion;
+use crate::transform::InstanceTransform;
+use glam::{DVec3, Vec3};
+use serde::Deserialize;
+use std::collections::HashMap;
+use std::path::Path;
+
+/// Largest accepted image side, in pixels.
+pub const MAX_IMAGE_SIDE: u32 = 32_768;
+/// Largest accepted image area, in pixels (256 Mpixel, ~5 GiB of f32 R, G, B, A, Z).
+pub const MAX_IMAGE_PIXELS: u64 = 1 << 28;
+
+/// A number written as a TOML integer or float.
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(untagged)]
+enum Number {
+    Float(f64),
+    Integer(i64),
+}
+
+impl From<Number> for f64 {
+    fn from(n: Number) -> f64 {
+        match n {
+            Number::Float(f) => f,
+            Number::Integer(i) => i as f64,
+        }
+    }
+}
+
+type Vec3Spec = [Number; 3];
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneSpec {
+    camera: Option<CameraSpec>,
+    image: Option<ImageSpec>,
+    #[serde(default)]
+    mesh: Vec<MeshSpec>,
+    #[serde(default)]
+    instance: Vec<InstanceSpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraSpec {
+    position: Vec3Spec,
+    rotation: Option<[Number; 4]>,
+    look_at: Option<Vec3Spec>,
+    up: Option<Vec3Spec>,
+    axis: Option<Vec3Spec>,
+    angle_deg: Option<Number>,
+    fov_y_deg: Option<Number>,
+    theta_deg: Option<Number>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ImageSpec {
+    width: u32,
+    height: u32,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MeshSpec {
+    name: String,
+    path: Option<String>,
+    builtin: Option<String>,
+    segments: Option<u32>,
+    bumpy: Option<bool>,
+    minor_radius: Option<Number>,
+    color: Option<Vec3Spec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InstanceSpec {
+    mesh: String,
+    translation: Option<Vec3Spec>,
+    rotation: Option<[Number; 4]>,
+    look_at: Option<Vec3Spec>,
+    up: Option<Vec3Spec>,
+    axis: Option<Vec3Spec>,
+    angle_deg: Option<Number>,
+    scale: Option<ScaleSpec>,
+    color: Option<Vec3Spec>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum ScaleSpec {
+    Uniform(Number),
+    PerAxis(Vec3Spec),
+}
+
+/// The orientation forms shared by the camera and instances: exactly one of `rotation`,
+/// `look_at` (+ optional `up`), or `axis` + `angle_deg`; none means identity.
+struct OrientationSpec {
+    rotation: Option<[Number; 4]>,
+    look_at: Option<Vec3Spec>,
+    up: Option<Vec3Spec>,
+    axis: Option<Vec3Spec>,
+    angle_deg: Option<Number>,
+}
+
+/// Validation context: the file problems are reported against, and the warnings collected.
+struct Context<'a> {
+    file: &'a Path,
+    warnings: Vec<String>,
+}
+
+impl Context<'_> {
+    fn error(&self, field: &str, message: impl Into<String>) -> SceneError {
+        SceneError::new(self.file, field, message)
+    }
+
+    fn warn(&mut self, field: &str, message: impl std::fmt::Display) {
+        self.warnings
+            .push(format!("{}: {field}: {message}", self.file.display()));
+    }
+
+    fn finite(&self, field: &str, value: Number) -> Result<f64, SceneError> {
+        let v = f64::from(value);
+        if !v.is_finite() {
+            return Err(self.error(field, format!("must be a finite number, got {v}")));
+        }
+        Ok(v)
+    }
+
+    fn vector(&self, field: &str, value: Vec3Spec) -> Result<DVec3, SceneError> {
+        let [x, y, z] = value.map(f64::from);
+        let v = DVec3::new(x, y, z);
+        if !v.is_finite() {
+            return Err(self.error(field, format!("must be finite, got [{x}, {y}, {z}]")));
+        }
+        if v.abs().max_element() > MAX_COORDINATE {
+            return Err(self.error(
+                field,
+                format!("[{x}, {y}, {z}] is beyond the supported magnitude {MAX_COORDINATE:e}"),
+            ));
+        }
+        Ok(v)
+    }
+
+    fn angle_in_open_range(
+        &self,
+        field: &str,
+        value: Option<Number>,
+        default_deg: f64,
+    ) -> Result<f64, SceneError> {
+        let deg = value.map_or(Ok(default_deg), |v| self.finite(field, v))?;
+        if !(deg > 0.0 && deg < 180.0) {
+            return Err(self.error(
+                field,
+                format!("must be strictly between 0 and 180 degrees, got {deg}"),
+            ));
+        }
+        Ok(deg.to_radians())
+    }
+
+    fn color(&self, field: &str, value: Option<Vec3Spec>) -> Result<Option<Vec3>, SceneError> {
+        let Some(value) = value else { return Ok(None) };
+        let c = self.vector(field, value)?;
+        if c.min_element() < 0.0 {
+            return Err(self.error(field, "colour components must not be negative"));
+        }
+        Ok(Some(c.as_vec3()))
+    }
+
+    /// A quaternion from `[x, y, z, w]`: non-finite, zero or denormal is an error; non-unit is
+    /// renormalised with a warning.
+    fn unit_quaternion(
+        &mut self,
+        field: &str,
+        xyzw: [Number; 4],
+    ) -> Result<Quaternion, SceneError> {
+        let xyzw = xyzw.map(f64::from);
+        let q = Quaternion::from_xyzw(xyzw);
+        if !xyzw.iter().all(|c| c.is_finite()) {
+            return Err(self.error(field, format!("must be finite, got {xyzw:?}")));
+        }
+        let norm = q.norm();
+        if !(norm >= 1e-12) {
+            return Err(self.error(
+                field,
+                format!("{xyzw:?} is (nearly) the zero quaternion and is no rotation"),
+            ));
+        }
+        if (norm - 1.0).abs() > 1e-6 {
+            self.warn(
+                field,
+                format_args!("quaternion {xyzw:?} has norm {norm}; renormalised to unit length"),
+            );
+        }
+        Ok(q * (1.0 / norm))
+    }
+
+    fn orientation(
+        &mut self,
+        prefix: &str,
+        spec: OrientationSpec,
+        position: DVec3,
+    ) -> Result<Quaternion, SceneError> {
+        let field = |name: &str| format!("{prefix}.{name}");
+        let forms = [
+            spec.rotation.is_some(),
+            spec.look_at.is_some(),
+            spec.axis.is_some() || spec.angle_deg.is_some(),
+        ];
+        if forms.iter().filter(|&&f| f).count() > 1 {
+            return Err(self.error(
+                prefix,
+                "give only one of `rotation`, `look_at` (+ `up`), or `axis` + `angle_deg`",
+            ));
+        }
+        if spec.up.is_some() && spec.look_at.is_none() {
+            return Err(self.error(&field("up"), "`up` is only used with `look_at`"));
+        }
+        if let Some(xyzw) = spec.rotation {
+            return self.unit_quaternion(&field("rotation"), xyzw);
+        }
+        if let Some(target) = spec.look_at {
+            let target = self.vector(&field("look_at"), target)?;
+            let up = match spec.up {
+                Some(up) => self.vector(&field("up"), up)?,
+                None => DVec3::Y,
+            };
+            return look_at_orientation(position, target, up).map_err(|e| match e {
+                LookAtError::TargetAtEye => self.error(
+                    &field("look_at"),
+                    "equals the position: there is no view direction",
+                ),
+                LookAtError::UpParallelToView => self.error(
+                    &field("up"),
+                    "is zero or parallel to the view direction (look_at − position)",
+                ),
+            });
+        }
+        match (spec.axis, spec.angle_deg) {
+            (Some(axis), Some(angle)) => {
+                let axis = self.vector(&field("axis"), axis)?;
+                let angle = self.finite(&field("angle_deg"), angle)?;
+                if !(axis.length() > 1e-12) {
+                    return Err(self.error(&field("axis"), "must not be the zero vector"));
+                }
+                Ok(Quaternion::from_axis_angle(
+                    axis.normalize(),
+                    angle.to_radians(),
+                ))
+            }
+            (Some(_), None) => Err(self.error(&field("angle_deg"), "`axis` needs `angle_deg`")),
+            (None, Some(_)) => Err(self.error(&field("axis"), "`angle_deg` needs `axis`")),
+            (None, None) => Ok(Quaternion::IDENTITY),
+        }
+    }
+}
+
+/// Parses and validates a TOML scene; mesh paths are relative to `base`.
+pub(super) fn parse(text: &str, file: &Path, base: &Path) -> Result<Scene, SceneError> {
+    let spec: SceneSpec = toml::from_str(text)
+        .map_err(|e| SceneError::new(file, "TOML", e.to_string().trim_end().to_string()))?;
+    let mut cx = Context {
+        file,
+        warnings: Vec::new(),
+    };
+    let (width, height) = image_size(&cx, spec.image.as_ref())?;
+    let meshes = meshes(&mut cx, &spec.mesh, base)?;
+    let instances = instances(&mut cx, spec.instance, &meshes)?;
+    let camera = match spec.camera {
+        Some(c) => camera(&mut cx, c, width, height)?,
+        None => framing_camera(&meshes, &instances, width, height),
+    };
+    Ok(Scene {
+        camera,
+        meshes,
+        instances,
+        warnings: cx.warnings,
+    })
+}
+
+fn image_size(cx: &Context, image: Option<&ImageSpec>) -> Result<(u32, u32), SceneError> {
+    let Some(image) = image else {
+        return Ok((640, 480));
+    };
+    check_image_size(image.width, image.height)
+        .map_err(|(field, message)| cx.error(&format!("image.{field}"), message))?;
+    Ok((image.width, image.height))
+}
+
+/// Checks an image size against the documented limits; on failure names the offending field.
+pub fn check_image_size(width: u32, height: u32) -> Result<(), (&'static str, String)> {
+    for (field, side) in [("width", width), ("height", height)] {
+        if side == 0 || side > MAX_IMAGE_SIDE {
+            return Err((
+                field,
+                format!("must be between 1 and {MAX_IMAGE_SIDE} pixels, got {side}"),
+            ));
+        }
+    }
+    let pixels = u64::from(width) * u64::from(height);
+    if pixels > MAX_IMAGE_PIXELS {
+        return Err((
+            "width",
+            format!("{width}×{height} = {pixels} pixels exceeds the limit of {MAX_IMAGE_PIXELS}"),
+        ));
+    }
+    Ok(())
+}
+
+fn camera(cx: &mut Context, c: CameraSpec, width: u32, height: u32) -> Result<Camera, SceneError> {
+    let position = cx.vector("camera.position", c.position)?;
+    let orientation = cx.orientation(
+        "camera",
+        OrientationSpec {
+            rotation: c.rotation,
+            look_at: c.look_at,
+            up: c.up,
+            axis: c.axis,
+            angle_deg: c.angle_deg,
+        },
+        position,
+    )?;
+    let fov_y = cx.angle_in_open_range("camera.fov_y_deg", c.fov_y_deg, 45.0)?;
+    let theta = cx.angle_in_open_range("camera.theta_deg", c.theta_deg, 90.0)?;
+    Ok(Camera::new(
+        position,
+        orientation,
+        fov_y,
+        theta,
+        width,
+        height,
+    ))
+}
+
+fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>, SceneError> {
+    let mut seen: HashMap<&str, usize> = HashMap::new();
+    let mut meshes = Vec::with_capacity(specs.len());
+    for (i, spec) in specs.iter().enumerate() {
+        let prefix = format!("mesh[{i}]");
+        if spec.name.trim().is_empty() {
+            return Err(cx.error(&format!("{prefix}.name"), "must not be empty"));
+        }
+        if let Some(first) = seen.insert(&spec.name, i) {
+            return Err(cx.error(
+                &format!("{prefix}.name"),
+                format!("'{}' is already the name of mesh[{first}]", spec.name),
+            ));
+        }
+        let mut mesh = match (&spec.path, &spec.builtin) {
+            (Some(path), None) => {
+                if spec.segments.is_some() || spec.bumpy.is_some() || spec.minor_radius.is_some() {
+                    return Err(cx.error(
+                        &prefix,
+                        "`segments`, `bumpy` and `minor_radius` only apply to built-in meshes",
+                    ));
+                }
+                let full = base.join(path);
+                let mesh = obj::load(&full, &spec.name)?;
+                obj::check_mesh(&mesh, &full, &spec.name, &mut cx.warnings)?;
+                mesh
+            }
+            (None, Some(kind)) => builtin_mesh(cx, &prefix, spec, kind)?,
+            _ => {
+                return Err(cx.error(
+                    &prefix,
+                    "give exactly one of `path` (an OBJ file) or `builtin`",
+                ));
+            }
+        };
+        if let Some(color) = cx.color(&format!("{prefix}.color"), spec.color)? {
+            mesh.color = color;
+        }
+        meshes.push(mesh);
+    }
+    Ok(meshes)
+}
+
+fn builtin_mesh(
+    cx: &Context,
+    prefix: &str,
+    spec: &MeshSpec,
+    kind: &str,
+) -> Result<Mesh, SceneError> {
+    let segments = spec.segments.unwrap_or(48);
+    if !(3..=builtin::MAX_SEGMENTS).contains(&segments) {
+        return Err(cx.error(
+            &format!("{prefix}.segments"),
+            format!(
+                "must be between 3 and {}, got {segments}",
+                builtin::MAX_SEGMENTS
+            ),
+        ));
+    }
+    let minor_radius = match spec.minor_radius {
+        Some(r) => {
+            let r = cx.finite(&format!("{prefix}.minor_radius"), r)?;
+            if !(r > 0.0 && r < 1.0) {
+                return Err(cx.error(
+                    &format!("{prefix}.minor_radius"),
+                    format!("must be in (0, 1), got {r}"),
+                ));
+            }
+            r
+        }
+        None => 0.35,
+    };
+    let geometry = match kind {
+        "cube" => builtin::cube(),
+        "plane" => builtin::plane(),
+        "sphere" => builtin::sphere(segments, spec.bumpy.unwrap_or(false)),
+        "torus" => builtin::torus(segments, minor_radius as f32),
+        other => {
+            return Err(cx.error(
+                &format!("{prefix}.builtin"),
+                format!(
+                    "unknown built-in mesh '{other}'; expected one of cube, plane, sphere, torus"
+                ),
+            ));
+        }
+    };
+    Ok(Mesh {
+        name: spec.name.clone(),
+        positions: geometry.0,
+        triangles: geometry.1,
+        color: Vec3::splat(0.8),
+    })
+}
+
+fn instances(
+    cx: &mut Context,
+    specs: Vec<InstanceSpec>,
+    meshes: &[Mesh],
+) -> Result<Vec<Instance>, SceneError> {
+    let index: HashMap<&str, usize> = meshes
+        .iter()
+        .enumerate()
+        .map(|(i, m)| (m.name.as_str(), i))
+        .collect();
+    specs
+        .into_iter()
+        .enumerate()
+        .map(|(i, spec)| instance(cx, i, spec, &index, meshes))
+        .collect()
+}
+
+fn instance(
+    cx: &mut Context,
+    i: usize,
+    spec: InstanceSpec,
+    index: &HashMap<&str, usize>,
+    meshes: &[Mesh],
+) -> Result<Instance, SceneError> {
+    let prefix = format!("instance[{i}]");
+    let field = |name: &str| format!("{prefix}.{name}");
+    let Some(&mesh) = index.get(spec.mesh.as_str()) else {
+        let mut known: Vec<&str> = index.keys().copied().collect();
+        known.sort_unstable();
+        return Err(cx.error(
+            &field("mesh"),
+            format!(
+                "no mesh is named '{}' (meshes: {})",
+                spec.mesh,
+                if known.is_empty() {
+                    "none".to_string()
+                } else {
+                    known.join(", ")
+                }
+            ),
+        ));
+    };
+    let translation = match spec.translation {
+        Some(t) => cx.vector(&field("translation"), t)?,
+        None => DVec3::ZERO,
+    };
+    let rotation = cx.orientation(
+        &prefix,
+        OrientationSpec {
+            rotation: spec.rotation,
+            look_at: spec.look_at,
+            up: spec.up,
+            axis: spec.axis,
+            angle_deg: spec.angle_deg,
+        },
+        translation,
+    )?;
+    let scale = match spec.scale {
+        Some(ScaleSpec::Uniform(s)) => DVec3::splat(cx.finite(&field("scale"), s)?),
+        Some(ScaleSpec::PerAxis(s)) => cx.vector(&field("scale"), s)?,
+        None => DVec3::ONE,
+    };
+    if !(scale.abs().min_element() >= 1e-12) {
+        return Err(cx.error(
+            &field("scale"),
+            format!(
+                "every scale factor must be non-zero (at least 1e-12 in magnitude), got {scale}"
+            ),
+        ));
+    }
+    let transform = InstanceTransform {
+        translation,
+        rotation,
+        scale,
+    };
+    let color = cx
+        .color(&field("color"), spec.color)?
+        .unwrap_or(meshes[mesh].color);
+    let placed = Instance {
+        mesh,
+        transform,
+        color,
+    };
+    let (lo, hi) = super::world_bounds(meshes, std::slice::from_ref(&placed));
+    if lo.abs().max(hi.abs()).max_element() > MAX_COORDINATE {
+        return Err(cx.error(
+            &prefix,
+            format!(
+                "places mesh '{}' beyond the supported coordinate magnitude {MAX_COORDINATE:e}",
+                spec.mesh
+            ),
+        ));
+    }
+    Ok(placed)
+}
