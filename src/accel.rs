@@ -9,13 +9,20 @@ use crate::scene::{Mesh, Scene};
 use crate::transform::InstanceTransform;
 use glam::{DVec3, UVec2, Vec2, Vec3A};
 use obvhs::{
-    aabb::Aabb, cwbvh::builder::build_cwbvh, cwbvh::builder::build_cwbvh_from_tris, cwbvh::CwBvh,
-    ray::Ray, traverse, triangle::Triangle, BvhBuildParams,
+    aabb::Aabb,
+    cwbvh::builder::build_cwbvh,
+    cwbvh::builder::build_cwbvh_from_tris,
+    cwbvh::node::{extract_byte64, CwBvhNode},
+    cwbvh::CwBvh,
+    ray::Ray,
+    traverse,
+    triangle::Triangle,
+    BvhBuildParams,
 };
 use std::time::Duration;
 
 /// Hits with a ray parameter (= mass) below this are ignored: the ray tracer's near plane in mass.
-/// obvhs's node test clips at the same value.
+/// The node test clips at the same value.
 pub const NEAR_MASS: f32 = 1e-4;
 
 /// obvhs's traversal stack holds 32 entries and does not check bounds; one entry per level is used.
@@ -157,6 +164,53 @@ impl PreparedRay {
     }
 }
 
+/// Relative rounding bound for the slab arithmetic below: three roundings (a difference, a product
+/// and a sum), each at most half an ulp, with room to spare.
+const SLAB_ROUNDING: f32 = 4.0 * f32::EPSILON;
+
+/// Quantized child boxes are built from `f32` differences that can round down by ~3e-5 of a
+/// quantum; this many quanta of slack cover it.
+const QUANTIZATION_SLACK: f32 = 1e-3;
+
+/// Conservative ray/child-box test for a CwBvh node (the slab test of obvhs's
+/// `CwBvhNode::intersect_ray_basic`, after Ylitie et al. 2017), widened by a bound on its own rounding
+/// error so that a ray touching a box is never culled (Ize, "Robust BVH Ray Traversal", JCGT 2013,
+/// makes the same argument for uncompressed boxes). Returns obvhs's hit mask.
+#[inline(always)]
+fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+    let adjusted_dir_inv = node.compute_extent() * ray.inv_direction;
+    let adjusted_origin = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
+    let slack = SLAB_ROUNDING * adjusted_origin.abs()
+        + (SLAB_ROUNDING * 256.0 + QUANTIZATION_SLACK) * adjusted_dir_inv.abs();
+    let negative = ray.direction.cmplt(Vec3A::ZERO);
+    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
+    let mut hit_mask = 0;
+    for child in 0..8 {
+        let lo = Vec3A::new(
+            f32::from(node.child_min_x[child]),
+            f32::from(node.child_min_y[child]),
+            f32::from(node.child_min_z[child]),
+        );
+        let hi = Vec3A::new(
+            f32::from(node.child_max_x[child]),
+            f32::from(node.child_max_y[child]),
+            f32::from(node.child_max_z[child]),
+        );
+        let near = Vec3A::select(negative, hi, lo);
+        let far = Vec3A::select(negative, lo, hi);
+        let t_near = near * adjusted_dir_inv + adjusted_origin - slack;
+        let t_far = far * adjusted_dir_inv + adjusted_origin + slack;
+        let t_min = t_near.max_element().max(ray.tmin);
+        let t_max = t_far.min_element().min(ray.tmax);
+        if t_min <= t_max {
+            let child_bits = extract_byte64(child_bits8, child);
+            let bit_index = extract_byte64(bit_index8, child);
+            hit_mask |= child_bits << bit_index;
+        }
+    }
+    hit_mask
+}
+
 /// Depth (in levels) of a CwBvh, counting the root as 1.
 fn cwbvh_depth(bvh: &CwBvh) -> usize {
     if bvh.nodes.is_empty() {
@@ -238,7 +292,7 @@ impl Blas {
             self.bvh,
             node,
             state,
-            node.intersect_ray(&box_ray, state.oct_inv4),
+            intersect_node(node, &box_ray, state.oct_inv4),
             {
                 let slot = state.primitive_id as usize;
                 if let Some((t, barycentrics)) = ray.intersect(&self.triangles[slot], box_ray.tmax)
@@ -260,7 +314,7 @@ impl Blas {
 
     /// Bytes used by the BVH nodes, primitive indices and triangle data.
     pub fn memory_bytes(&self) -> usize {
-        self.bvh.nodes.len() * size_of::<obvhs::cwbvh::node::CwBvhNode>()
+        self.bvh.nodes.len() * size_of::<CwBvhNode>()
             + self.bvh.primitive_indices.len() * 4
             + self.triangles.len() * size_of::<[Vec3A; 3]>()
             + self.triangle_ids.len() * 4
@@ -331,7 +385,7 @@ impl Accel {
             self.tlas,
             node,
             state,
-            node.intersect_ray(&box_ray, state.oct_inv4),
+            intersect_node(node, &box_ray, state.oct_inv4),
             {
                 let instance = self.tlas.primitive_indices[state.primitive_id as usize];
                 self.intersect_instance(world, instance, &mut best);
@@ -380,7 +434,7 @@ impl Accel {
     /// Bytes used by all BVHs and triangle data.
     pub fn memory_bytes(&self) -> usize {
         self.blases.iter().map(Blas::memory_bytes).sum::<usize>()
-            + self.tlas.nodes.len() * size_of::<obvhs::cwbvh::node::CwBvhNode>()
+            + self.tlas.nodes.len() * size_of::<CwBvhNode>()
     }
 
     /// Depth of the deepest BVH (for tests and statistics).

@@ -193,6 +193,6 @@ mod tests {
     fn srgb_endpoints() {
         assert_eq!(srgb8(0.0), 0);
         assert_eq!(srgb8(1.0), 255);
-        assert_eq!(srgb8(0.214_041), 128);
+        assert_eq!(srgb8(0.18), 118);
     }
 }

@@ -1,1 +1,359 @@
+//! The BVH against brute force, under every obvhs preset, and the watertightness of the test.
 
+use super::*;
+use crate::camera::Camera;
+use crate::quat::Quaternion;
+use crate::scene::{framing_camera, Instance, Mesh};
+use glam::Vec3;
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngAlgorithm, TestRng};
+use rand::RngExt;
+
+fn mesh(name: &str, (positions, triangles): (Vec<Vec3>, Vec<[u32; 3]>)) -> Mesh {
+    Mesh {
+        name: name.into(),
+        positions,
+        triangles,
+        color: Vec3::ONE,
+    }
+}
+
+fn sphere_mesh(segments: u32) -> Mesh {
+    mesh("sphere", crate::scene::builtin::sphere(segments, false))
+}
+
+fn scene_of(meshes: Vec<Mesh>, instances: Vec<Instance>) -> Scene {
+    let camera = framing_camera(&meshes, &instances, 64, 48);
+    Scene {
+        camera,
+        meshes,
+        instances,
+        warnings: vec![],
+    }
+}
+
+fn random_unit_quaternion(rng: &mut TestRng) -> Quaternion {
+    loop {
+        let q = Quaternion::new(
+            rng.random_range(-1.0..1.0),
+            DVec3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            ),
+        );
+        if q.norm() > 0.1 {
+            return q.normalized().unwrap();
+        }
+    }
+}
+
+/// `n` rotated, non-uniformly scaled instances of two meshes on a jittered grid.
+fn many_instances(n: usize, rng: &mut TestRng) -> Scene {
+    let meshes = vec![sphere_mesh(16), mesh("cube", crate::scene::builtin::cube())];
+    let side = (n as f64).sqrt().ceil() as usize;
+    let instances = (0..n)
+        .map(|i| Instance {
+            mesh: i % 2,
+            transform: InstanceTransform {
+                translation: DVec3::new(
+                    (i % side) as f64 * 2.5 + rng.random_range(-0.5..0.5),
+                    rng.random_range(-1.0..1.0),
+                    (i / side) as f64 * 2.5 + rng.random_range(-0.5..0.5),
+                ),
+                rotation: random_unit_quaternion(rng),
+                scale: DVec3::new(
+                    rng.random_range(0.4..1.3),
+                    rng.random_range(0.4..1.3) * if i % 7 == 3 { -1.0 } else { 1.0 },
+                    rng.random_range(0.4..1.3),
+                ),
+            },
+            color: Vec3::ONE,
+        })
+        .collect();
+    scene_of(meshes, instances)
+}
+
+/// Random rays: half from the scene's camera through random raster points, half from random
+/// points inside the scene's bounds in random directions.
+fn random_rays(scene: &Scene, count: usize, rng: &mut TestRng) -> Vec<WorldRay> {
+    let (lo, hi) = scene.world_bounds();
+    let camera = &scene.camera;
+    (0..count)
+        .map(|k| {
+            if k % 2 == 0 {
+                let px = rng.random_range(0.0..f64::from(camera.width));
+                let py = rng.random_range(0.0..f64::from(camera.height));
+                WorldRay {
+                    origin: camera.position,
+                    direction: camera.ray_direction(px, py),
+                }
+            } else {
+                let pick =
+                    |l: f64, h: f64, rng: &mut TestRng| l + (h - l) * rng.random_range(0.0..1.0);
+                let origin = DVec3::new(
+                    pick(lo.x, hi.x, rng),
+                    pick(lo.y, hi.y, rng),
+                    pick(lo.z, hi.z, rng),
+                );
+                let direction = DVec3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                );
+                WorldRay { origin, direction }
+            }
+        })
+        .collect()
+}
+
+const PRESETS: [(&str, BvhBuildParams); 4] = [
+    ("fastest", BvhBuildParams::fastest_build()),
+    ("very_fast", BvhBuildParams::very_fast_build()),
+    ("medium", BvhBuildParams::medium_build()),
+    ("slow", BvhBuildParams::slow_build()),
+];
+
+fn rng() -> TestRng {
+    TestRng::deterministic_rng(RngAlgorithm::ChaCha)
+}
+
+fn assert_bvh_equals_brute_force(scene: &Scene, rays: &[WorldRay]) {
+    let reference = Accel::build(scene, BvhBuildParams::fastest_build()).unwrap();
+    let expected: Vec<Option<Hit>> = rays
+        .iter()
+        .map(|r| reference.intersect_brute_force(r))
+        .collect();
+    let hits = expected.iter().filter(|h| h.is_some()).count();
+    assert!(
+        hits > rays.len() / 10,
+        "the rays must mostly hit something ({hits} of {})",
+        rays.len()
+    );
+    for (name, params) in PRESETS {
+        let accel = Accel::build(scene, params).unwrap();
+        for (ray, want) in rays.iter().zip(&expected) {
+            assert_eq!(accel.intersect(ray), *want, "preset {name}, ray {ray:?}");
+        }
+    }
+}
+
+#[test]
+fn bvh_equals_brute_force_on_many_rotated_scaled_instances() {
+    let mut rng = rng();
+    let scene = many_instances(150, &mut rng);
+    let rays = random_rays(&scene, 3000, &mut rng);
+    assert_bvh_equals_brute_force(&scene, &rays);
+}
+
+/// Regression: obvhs's own `ray_traverse_tlas_blas` skipped instances sharing a TLAS leaf (8 of 16
+/// found). Every one of 16 instances in a row must be found by a ray aimed at its centre.
+#[test]
+fn every_instance_of_a_tlas_leaf_is_found() {
+    let meshes = vec![sphere_mesh(12)];
+    let instances = (0..16)
+        .map(|i| Instance {
+            mesh: 0,
+            transform: InstanceTransform {
+                translation: DVec3::new(f64::from(i) * 3.0, 0.0, 0.0),
+                ..Default::default()
+            },
+            color: Vec3::ONE,
+        })
+        .collect();
+    let scene = scene_of(meshes, instances);
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+    for i in 0..16u32 {
+        let ray = WorldRay {
+            origin: DVec3::new(f64::from(i) * 3.0, 0.0, 10.0),
+            direction: DVec3::NEG_Z,
+        };
+        assert_eq!(accel.intersect(&ray).map(|h| h.instance), Some(i));
+    }
+}
+
+#[test]
+fn hit_reports_t_barycentrics_and_obj_order() {
+    // One triangle in the z = -2 plane, behind a degenerate one that must be skipped.
+    let tri = mesh(
+        "tri",
+        (
+            vec![
+                Vec3::new(-1.0, -1.0, -2.0),
+                Vec3::new(1.0, -1.0, -2.0),
+                Vec3::new(-1.0, 1.0, -2.0),
+                Vec3::ZERO,
+            ],
+            vec![[3, 3, 3], [0, 1, 2]],
+        ),
+    );
+    let instance = Instance {
+        mesh: 0,
+        transform: InstanceTransform::default(),
+        color: Vec3::ONE,
+    };
+    let scene = scene_of(vec![tri], vec![instance]);
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+    let hit = accel
+        .intersect(&WorldRay {
+            origin: DVec3::new(-0.5, -0.5, 0.0),
+            direction: DVec3::new(0.0, 0.0, -0.5),
+        })
+        .unwrap();
+    assert_eq!((hit.instance, hit.primitive, hit.t), (0, 1, 4.0));
+    assert!((hit.barycentrics - Vec2::new(0.25, 0.25)).length() < 1e-6);
+}
+
+/// Watertightness: rays aimed exactly at the vertices and edge midpoints of a closed mesh (where a
+/// non-watertight test lets rays slip between triangles) all hit it, from outside and inside.
+#[test]
+fn rays_through_shared_vertices_and_edges_never_leak() {
+    let sphere = sphere_mesh(64);
+    let targets: Vec<DVec3> = sphere
+        .triangles
+        .iter()
+        .flat_map(|t| {
+            let [a, b, c] = t.map(|v| sphere.positions[v as usize].as_dvec3());
+            [a, (a + b) / 2.0, (b + c) / 2.0, (c + a) / 2.0]
+        })
+        .collect();
+    let mut rng = rng();
+    let transform = InstanceTransform {
+        translation: DVec3::new(0.3, -0.2, 0.1),
+        rotation: random_unit_quaternion(&mut rng),
+        scale: DVec3::new(1.5, 0.7, 1.1),
+    };
+    let instances = vec![Instance {
+        mesh: 0,
+        transform,
+        color: Vec3::ONE,
+    }];
+    let scene = scene_of(vec![sphere], instances);
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+    let eyes = [
+        DVec3::new(0.2, 0.1, -0.1),
+        DVec3::new(3.0, 4.0, 5.0),
+        DVec3::new(-6.0, 0.5, 0.0),
+    ];
+    for eye in eyes {
+        let mut missed = 0;
+        let local_eye = transform.local_from_world_point(eye);
+        // From outside, only points the eye faces: a ray grazing the silhouette may rightly miss.
+        let entering = |t: &&DVec3| t.normalize().dot((local_eye - **t).normalize()) > 0.2;
+        for &target in targets.iter().filter(entering) {
+            let world = transform.world_from_local_point(target);
+            let ray = WorldRay {
+                origin: eye,
+                direction: world - eye,
+            };
+            missed += usize::from(accel.intersect(&ray).is_none());
+        }
+        assert_eq!(missed, 0, "rays from {eye} slipped through the closed mesh");
+    }
+}
+
+/// A camera inside a closed, instanced mesh sees it in every pixel.
+#[test]
+fn camera_inside_closed_mesh_covers_every_pixel() {
+    let cube = mesh("cube", crate::scene::builtin::cube());
+    let transform = InstanceTransform {
+        rotation: Quaternion::from_axis_angle(DVec3::new(1.0, 2.0, 3.0).normalize(), 0.7),
+        scale: DVec3::new(2.0, 3.0, 4.0),
+        ..Default::default()
+    };
+    let scene = scene_of(
+        vec![cube],
+        vec![Instance {
+            mesh: 0,
+            transform,
+            color: Vec3::ONE,
+        }],
+    );
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+    let camera = Camera::new(
+        DVec3::new(0.1, 0.2, 0.3),
+        Quaternion::IDENTITY,
+        2.5,
+        0.9,
+        101,
+        77,
+    );
+    for j in 0..camera.height {
+        for i in 0..camera.width {
+            let ray = WorldRay {
+                origin: camera.position,
+                direction: camera.pixel_ray_direction(i, j),
+            };
+            assert!(accel.intersect(&ray).is_some(), "pixel ({i}, {j}) leaked");
+        }
+    }
+}
+
+#[test]
+fn empty_scene_misses_everything() {
+    let scene = scene_of(vec![], vec![]);
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+    assert_eq!(
+        accel.intersect(&WorldRay {
+            origin: DVec3::ZERO,
+            direction: DVec3::X
+        }),
+        None
+    );
+    assert_eq!(accel.max_depth(), 0);
+}
+
+#[test]
+fn axis_parallel_rays_hit_boxes_they_start_inside() {
+    let cube = mesh("cube", crate::scene::builtin::cube());
+    let scene = scene_of(
+        vec![cube],
+        vec![Instance {
+            mesh: 0,
+            transform: InstanceTransform::default(),
+            color: Vec3::ONE,
+        }],
+    );
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+    for direction in [
+        DVec3::X,
+        DVec3::NEG_X,
+        DVec3::Y,
+        DVec3::NEG_Y,
+        DVec3::Z,
+        DVec3::NEG_Z,
+    ] {
+        let hit = accel
+            .intersect(&WorldRay {
+                origin: DVec3::ZERO,
+                direction,
+            })
+            .unwrap();
+        assert_eq!(hit.t, 1.0, "direction {direction}");
+    }
+}
+
+proptest! {
+    #![proptest_config(Config { cases: 64, ..Config::default() })]
+    /// The watertight test agrees with an exact (f64) computation for rays that hit well inside.
+    #[test]
+    fn watertight_test_matches_exact_hit(
+        a in (-5.0..5.0f32, -5.0..5.0f32, -5.0..5.0f32),
+        b in (-5.0..5.0f32, -5.0..5.0f32, -5.0..5.0f32),
+        c in (-5.0..5.0f32, -5.0..5.0f32, -5.0..5.0f32),
+        w in (0.05..0.9f64, 0.05..0.9f64),
+        origin in (-9.0..9.0f64, -9.0..9.0f64, -9.0..9.0f64),
+    ) {
+        let tri = [Vec3A::new(a.0, a.1, a.2), Vec3A::new(b.0, b.1, b.2), Vec3A::new(c.0, c.1, c.2)];
+        let (b1, b2) = (w.0 * 0.5, w.1 * 0.5);
+        let [pa, pb, pc] = tri.map(|v| v.as_dvec3());
+        prop_assume!((pb - pa).cross(pc - pa).length() > 1e-2);
+        let target = pa * (1.0 - b1 - b2) + pb * b1 + pc * b2;
+        let origin = DVec3::new(origin.0, origin.1, origin.2);
+        prop_assume!((target - origin).length() > 0.5);
+        let ray = PreparedRay::new(origin, (target - origin) * 0.5);
+        let (t, bary) = ray.intersect(&tri, f32::INFINITY).expect("hit inside the triangle");
+        prop_assert!((f64::from(t) - 2.0).abs() < 1e-3, "t = {t}");
+        prop_assert!((bary.as_dvec2() - glam::DVec2::new(b1, b2)).length() < 1e-3);
+    }
+}

@@ -118,7 +118,7 @@ proptest! {
         let m = Mat3::from_quat(Quat::from_xyzw(q.vector.x as f32, q.vector.y as f32, q.vector.z as f32, q.mass as f32));
         let by_matrix = m * Vec3::new(v.x as f32, v.y as f32, v.z as f32);
         let diff = (sandwich.as_vec3() - by_matrix).length();
-        prop_assert!(diff <= 1e-5 * v.length().max(1.0), "{sandwich} vs {by_matrix}");
+        prop_assert!(diff <= 1e-5 * v.length().max(1.0) as f32, "{sandwich} vs {by_matrix}");
     }
 
     /// Theorem 1: `q(N, θ/2)` rotates by θ about N (Rodrigues' formula as the independent check).

@@ -157,10 +157,10 @@ mod tests {
         let cube = cube();
         assert_closed_and_oriented(&cube);
         assert!((signed_volume(&cube) - 8.0).abs() < 1e-5);
-        let sphere = sphere(64, false);
-        assert_closed_and_oriented(&sphere);
-        assert_eq!(sphere.1.len(), 2 * 64 * 31);
-        let v = signed_volume(&sphere);
+        let ball = sphere(64, false);
+        assert_closed_and_oriented(&ball);
+        assert_eq!(ball.1.len(), 2 * 64 * 31);
+        let v = signed_volume(&ball);
         assert!(v > 4.0 && v < 4.0 * PI / 3.0, "volume {v}");
         let torus = torus(32, 0.3);
         assert_closed_and_oriented(&torus);

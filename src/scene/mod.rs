@@ -23,7 +23,7 @@
 //! ```
 //! Without a `[camera]`, a camera is placed that frames the scene's bounding box.
 
-mod builtin;
+pub mod builtin;
 mod obj;
 mod spec;
 
