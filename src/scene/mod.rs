@@ -155,16 +155,17 @@ impl Scene {
             )
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
-        spec::parse(&text, path, base)
+        Self::from_toml(&text, path, base)
+    }
+
+    /// Parses a TOML scene held in memory; errors name `file`, mesh paths are relative to `base`.
+    pub fn from_toml(text: &str, file: &Path, base: &Path) -> Result<Self, SceneError> {
+        spec::parse(text, file, base)
     }
 
     /// The built-in default scene.
     pub fn default_scene() -> Result<Self, SceneError> {
-        spec::parse(
-            DEFAULT_SCENE,
-            Path::new("<built-in default scene>"),
-            Path::new("."),
-        )
+        Self::from_toml(DEFAULT_SCENE, Path::new("<built-in default scene>"), Path::new("."))
     }
 
     /// A bare OBJ: one instance at the origin, a camera framing its bounding box.

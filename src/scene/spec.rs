@@ -359,6 +359,12 @@ fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>
                     ));
                 }
                 let full = base.join(path);
+                if !full.is_file() {
+                    return Err(cx.error(
+                        &format!("{prefix}.path"),
+                        format!("the OBJ {} does not exist or is not a file", full.display()),
+                    ));
+                }
                 let mesh = obj::load(&full, &spec.name)?;
                 obj::check_mesh(&mesh, &full, &spec.name, &mut cx.warnings)?;
                 mesh

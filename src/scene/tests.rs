@@ -1,1 +1,119 @@
+//! Scene parsing: the documented keys and forms, and errors that name the file and field.
 
+use super::*;
+use crate::quat::Quaternion;
+use glam::DVec3;
+
+fn parse(text: &str) -> Result<Scene, SceneError> {
+    Scene::from_toml(text, Path::new("test.toml"), Path::new("."))
+}
+
+fn error(text: &str) -> String {
+    parse(text).expect_err("the scene must be refused").to_string()
+}
+
+const CUBE: &str = "[[mesh]]\nname = \"c\"\nbuiltin = \"cube\"\n";
+
+#[test]
+fn default_scene_parses_without_warnings() {
+    let scene = Scene::default_scene().unwrap();
+    assert!(scene.instances.len() >= 5);
+    assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);
+}
+
+#[test]
+fn documented_example_parses_with_exact_meanings() {
+    let scene = parse(&format!(
+        "[camera]\nposition = [0.0, 1.0, 5.0]\nrotation = [0.0, 0.0, 0.0, 1.0]\nfov_y_deg = 45.0\ntheta_deg = 90.0\n\
+         [image]\nwidth = 640\nheight = 480\n{CUBE}\
+         [[instance]]\nmesh = \"c\"\ntranslation = [1.0, 2.0, 3.0]\nrotation = [0.0, 0.0, 0.0, 1.0]\nscale = [1.0, 2.0, 3.0]\n"
+    ))
+    .unwrap();
+    let c = &scene.camera;
+    assert_eq!(c.position, DVec3::new(0.0, 1.0, 5.0));
+    assert_eq!((c.width, c.height), (640, 480));
+    assert!((c.fov_y - 45f64.to_radians()).abs() < 1e-15);
+    assert_eq!(c.view_normal(), DVec3::NEG_Z);
+    let t = scene.instances[0].transform;
+    assert_eq!(t.translation, DVec3::new(1.0, 2.0, 3.0));
+    assert_eq!(t.scale, DVec3::new(1.0, 2.0, 3.0));
+}
+
+#[test]
+fn three_orientation_forms_agree() {
+    let with = |orientation: &str| {
+        parse(&format!("[camera]\nposition = [0, 0, 0]\n{orientation}\n{CUBE}")).unwrap().camera
+    };
+    // A quarter turn about +Y: the camera looks down −X.
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    let by_rotation = with(&format!("rotation = [0.0, {s}, 0.0, {s}]"));
+    let by_axis = with("axis = [0, 2, 0]\nangle_deg = 90");
+    let by_look_at = with("look_at = [-5, 0, 0]\nup = [0, 1, 0]");
+    for c in [&by_rotation, &by_axis, &by_look_at] {
+        assert!((c.view_normal() - DVec3::NEG_X).length() < 1e-12);
+        assert!((c.up() - DVec3::Y).length() < 1e-12);
+    }
+}
+
+#[test]
+fn scale_may_be_one_number_and_integers_are_numbers() {
+    let scene = parse(&format!("{CUBE}[[instance]]\nmesh = \"c\"\nscale = 2\ntranslation = [1, 2, 3]\n")).unwrap();
+    assert_eq!(scene.instances[0].transform.scale, DVec3::splat(2.0));
+    assert_eq!(scene.instances[0].transform.translation, DVec3::new(1.0, 2.0, 3.0));
+}
+
+#[test]
+fn non_unit_quaternion_is_renormalised_with_a_warning() {
+    let scene = parse(&format!("{CUBE}[[instance]]\nmesh = \"c\"\nrotation = [0, 0, 0, 2]\n")).unwrap();
+    assert_eq!(scene.instances[0].transform.rotation, Quaternion::IDENTITY);
+    assert_eq!(scene.warnings.len(), 1);
+    assert!(scene.warnings[0].contains("instance[0].rotation"), "{}", scene.warnings[0]);
+}
+
+#[test]
+fn missing_camera_frames_the_scene() {
+    let scene = parse(&format!("{CUBE}[[instance]]\nmesh = \"c\"\ntranslation = [10, 0, 0]\n")).unwrap();
+    let c = &scene.camera;
+    let to_centre = (DVec3::new(10.0, 0.0, 0.0) - c.position).normalize();
+    assert!(c.view_normal().dot(to_centre) > 0.999_999);
+}
+
+#[test]
+fn errors_name_file_and_field() {
+    let cases: &[(&str, &str)] = &[
+        ("[camera]\nposition = [0, 0]\n", "line 2"),
+        ("[camera]\nposition = [0, 0, 0]\nfovy = 3\n", "fovy"),
+        ("[camera]\nposition = [0, 0, nan]\n", "camera.position"),
+        ("[camera]\nposition = [0, 0, 0]\nrotation = [0, 0, 0, 0]\n", "camera.rotation"),
+        ("[camera]\nposition = [0, 0, 0]\nrotation = [0, 0, 0, 1e-320]\n", "camera.rotation"),
+        ("[camera]\nposition = [0, 0, 0]\nrotation = [0, 0, inf, 1]\n", "camera.rotation"),
+        ("[camera]\nposition = [0, 0, 0]\nlook_at = [0, 0, 0]\n", "camera.look_at"),
+        ("[camera]\nposition = [0, 0, 0]\nlook_at = [0, 5, 0]\n", "camera.up"),
+        ("[camera]\nposition = [0, 0, 0]\ntheta_deg = 0\n", "camera.theta_deg"),
+        ("[camera]\nposition = [0, 0, 0]\ntheta_deg = 180\n", "camera.theta_deg"),
+        ("[camera]\nposition = [0, 0, 0]\nfov_y_deg = -1\n", "camera.fov_y_deg"),
+        ("[camera]\nposition = [0, 0, 0]\nfov_y_deg = 180\n", "camera.fov_y_deg"),
+        ("[camera]\nposition = [0, 0, 0]\naxis = [0, 1, 0]\n", "camera.angle_deg"),
+        ("[camera]\nposition = [0, 0, 0]\nrotation = [0, 0, 0, 1]\naxis = [0, 1, 0]\nangle_deg = 3\n", "camera"),
+        ("[image]\nwidth = 0\nheight = 10\n", "image.width"),
+        ("[image]\nwidth = 10\nheight = 99999\n", "image.height"),
+        ("[image]\nwidth = 30000\nheight = 30000\n", "image.width"),
+        ("[image]\nwidth = -3\nheight = 10\n", "line 2"),
+        ("[[instance]]\nmesh = \"nope\"\n", "instance[0].mesh"),
+        ("[[mesh]]\nname = \"a\"\nbuiltin = \"cube\"\n[[mesh]]\nname = \"a\"\nbuiltin = \"cube\"\n", "mesh[1].name"),
+        ("[[mesh]]\nname = \"a\"\nbuiltin = \"teapot\"\n", "mesh[0].builtin"),
+        ("[[mesh]]\nname = \"a\"\n", "mesh[0]"),
+        ("[[mesh]]\nname = \"a\"\npath = \"missing.obj\"\n", "missing.obj"),
+        ("[[mesh]]\nname = \"a\"\nbuiltin = \"sphere\"\nsegments = 100000\n", "mesh[0].segments"),
+        (&format!("{CUBE}[[instance]]\nmesh = \"c\"\nscale = [1, 0, 1]\n"), "instance[0].scale"),
+        (&format!("{CUBE}[[instance]]\nmesh = \"c\"\ntranslation = [1e30, 0, 0]\n"), "instance[0].translation"),
+        (&format!("{CUBE}[[instance]]\nmesh = \"c\"\nscale = 1e14\ntranslation = [9.5e14, 0, 0]\n"), "instance[0]"),
+        (&format!("{CUBE}[[instance]]\nmesh = \"c\"\nup = [0, 1, 0]\n"), "instance[0].up"),
+        ("this is not toml", "line 1"),
+    ];
+    for (text, location) in cases {
+        let message = error(text);
+        assert!(message.starts_with("test.toml: "), "{message}");
+        assert!(message.contains(location), "expected '{location}' in: {message}");
+    }
+}
