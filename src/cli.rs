@@ -238,7 +238,7 @@ pub fn run(job: &RenderJob) -> Result<()> {
         );
         crate::scene::check_image_size(w, h)
             .map_err(|(_, m)| usage(format!("--width/--height: {m}")))?;
-        scene.camera = scene.camera.with_resolution(w, h);
+        scene.set_resolution(w, h);
     }
     let load_ms = milliseconds(start);
 

@@ -68,7 +68,10 @@ fn shade(scene: &Scene, ray: &WorldRay, hit: &Hit) -> Sample {
         .world_from_local_normal((b - a).cross(c - a));
     let facing = normal.dot(ray.direction.normalize()).abs() as f32;
     let light = 0.15 + 0.85 * facing;
-    let rgb = (instance.color * light).to_array();
+    let color = instance
+        .color
+        .unwrap_or_else(|| mesh.triangle_color(hit.primitive as usize));
+    let rgb = (color * light).to_array();
     Sample {
         rgb,
         alpha: 1.0,

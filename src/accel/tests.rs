@@ -15,6 +15,7 @@ fn mesh(name: &str, (positions, triangles): (Vec<Vec3>, Vec<[u32; 3]>)) -> Mesh 
         positions,
         triangles,
         color: Vec3::ONE,
+        triangle_colors: vec![],
     }
 }
 
@@ -26,6 +27,7 @@ fn scene_of(meshes: Vec<Mesh>, instances: Vec<Instance>) -> Scene {
     let camera = framing_camera(&meshes, &instances, 64, 48);
     Scene {
         camera,
+        framed_camera: true,
         meshes,
         instances,
         warnings: vec![],
@@ -68,7 +70,7 @@ fn many_instances(n: usize, rng: &mut TestRng) -> Scene {
                     rng.random_range(0.4..1.3),
                 ),
             },
-            color: Vec3::ONE,
+            color: None,
         })
         .collect();
     scene_of(meshes, instances)
@@ -158,7 +160,7 @@ fn every_instance_of_a_tlas_leaf_is_found() {
                 translation: DVec3::new(f64::from(i) * 3.0, 0.0, 0.0),
                 ..Default::default()
             },
-            color: Vec3::ONE,
+            color: None,
         })
         .collect();
     let scene = scene_of(meshes, instances);
@@ -190,7 +192,7 @@ fn hit_reports_t_barycentrics_and_obj_order() {
     let instance = Instance {
         mesh: 0,
         transform: InstanceTransform::default(),
-        color: Vec3::ONE,
+        color: None,
     };
     let scene = scene_of(vec![tri], vec![instance]);
     let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
@@ -226,7 +228,7 @@ fn rays_through_shared_vertices_and_edges_never_leak() {
     let instances = vec![Instance {
         mesh: 0,
         transform,
-        color: Vec3::ONE,
+        color: None,
     }];
     let scene = scene_of(vec![sphere], instances);
     let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
@@ -266,7 +268,7 @@ fn camera_inside_closed_mesh_covers_every_pixel() {
         vec![Instance {
             mesh: 0,
             transform,
-            color: Vec3::ONE,
+            color: None,
         }],
     );
     let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
@@ -311,7 +313,7 @@ fn axis_parallel_rays_hit_boxes_they_start_inside() {
         vec![Instance {
             mesh: 0,
             transform: InstanceTransform::default(),
-            color: Vec3::ONE,
+            color: None,
         }],
     );
     let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();

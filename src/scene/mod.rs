@@ -30,6 +30,7 @@ mod spec;
 use crate::camera::Camera;
 use crate::transform::InstanceTransform;
 use glam::{DVec3, Vec3};
+use std::f64::consts::FRAC_PI_2;
 use std::path::{Path, PathBuf};
 
 pub use spec::{check_image_size, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE};
@@ -76,11 +77,18 @@ pub struct Mesh {
     pub positions: Vec<Vec3>,
     /// Triangles as vertex indices, in the OBJ's face order (after triangulation).
     pub triangles: Vec<[u32; 3]>,
-    /// Base colour (linear RGB).
+    /// Base colour (linear RGB) of triangles without a colour of their own.
     pub color: Vec3,
+    /// Per-triangle colours from the OBJ's materials (`Kd`), or empty.
+    pub triangle_colors: Vec<Vec3>,
 }
 
 impl Mesh {
+    /// The base colour of triangle `i`.
+    pub fn triangle_color(&self, i: usize) -> Vec3 {
+        self.triangle_colors.get(i).copied().unwrap_or(self.color)
+    }
+
     /// The three vertices of triangle `i`.
     pub fn triangle_vertices(&self, i: usize) -> [Vec3; 3] {
         self.triangles[i].map(|v| self.positions[v as usize])
@@ -119,14 +127,16 @@ pub struct Instance {
     pub mesh: usize,
     /// Where it sits in the world.
     pub transform: InstanceTransform,
-    /// Base colour (linear RGB).
-    pub color: Vec3,
+    /// Colour override (linear RGB) for all of the mesh's triangles.
+    pub color: Option<Vec3>,
 }
 
 /// A loaded, validated scene.
 #[derive(Clone, Debug)]
 pub struct Scene {
     pub camera: Camera,
+    /// True when the camera was placed by [`framing_camera`] (no `[camera]` in the file).
+    pub framed_camera: bool,
     pub meshes: Vec<Mesh>,
     pub instances: Vec<Instance>,
     /// Recoverable problems, each reported once (renormalised quaternions, degenerate triangles).
@@ -165,7 +175,11 @@ impl Scene {
 
     /// The built-in default scene.
     pub fn default_scene() -> Result<Self, SceneError> {
-        Self::from_toml(DEFAULT_SCENE, Path::new("<built-in default scene>"), Path::new("."))
+        Self::from_toml(
+            DEFAULT_SCENE,
+            Path::new("<built-in default scene>"),
+            Path::new("."),
+        )
     }
 
     /// A bare OBJ: one instance at the origin, a camera framing its bounding box.
@@ -179,16 +193,26 @@ impl Scene {
         let instances = vec![Instance {
             mesh: 0,
             transform: InstanceTransform::default(),
-            color: mesh.color,
+            color: None,
         }];
         let meshes = vec![mesh];
         let camera = framing_camera(&meshes, &instances, 640, 480);
         Ok(Self {
             camera,
+            framed_camera: true,
             meshes,
             instances,
             warnings,
         })
+    }
+
+    /// Changes the image size; an automatic camera is placed again to frame the new aspect.
+    pub fn set_resolution(&mut self, width: u32, height: u32) {
+        self.camera = if self.framed_camera {
+            framing_camera(&self.meshes, &self.instances, width, height)
+        } else {
+            self.camera.with_resolution(width, height)
+        };
     }
 
     /// Total triangles over all instances (what the renderer sees).
@@ -221,28 +245,44 @@ fn world_bounds(meshes: &[Mesh], instances: &[Instance]) -> (DVec3, DVec3) {
     (lo, hi)
 }
 
-/// A camera that frames the bounding sphere of the scene, looking at its centre from the front,
-/// a little above and to the right, with a 45° vertical field of view.
+/// A camera that frames the scene's bounding box: it looks at the box centre from the front, a
+/// little above and to the right, with a 45° vertical field of view, from the nearest distance at
+/// which all eight corners are inside the image with a 5% margin.
 pub fn framing_camera(meshes: &[Mesh], instances: &[Instance], width: u32, height: u32) -> Camera {
     let fov_y = 45f64.to_radians();
     let (lo, hi) = world_bounds(meshes, instances);
-    let (centre, radius) = if lo.x <= hi.x {
-        ((lo + hi) / 2.0, ((hi - lo).length() / 2.0).max(1e-6))
+    let (lo, hi) = if lo.x <= hi.x {
+        (lo, hi)
     } else {
-        (DVec3::ZERO, 1.0)
+        (-DVec3::ONE, DVec3::ONE)
     };
-    let aspect = f64::from(width) / f64::from(height);
-    let half_fov = (fov_y / 2.0).min(((fov_y / 2.0).tan() * aspect).atan());
-    let distance = radius / half_fov.sin() * 1.05;
-    let direction = DVec3::new(0.45, 0.35, 1.0).normalize();
-    let position = centre + direction * distance;
-    let orientation = crate::camera::look_at_orientation(position, centre, DVec3::Y)
+    let centre = (lo + hi) / 2.0;
+    let view = -DVec3::new(0.45, 0.35, 1.0).normalize();
+    let orientation = crate::camera::look_at_orientation(DVec3::ZERO, view, DVec3::Y)
         .unwrap_or(crate::quat::Quaternion::IDENTITY);
+    let oriented = Camera::new(DVec3::ZERO, orientation, fov_y, FRAC_PI_2, width, height);
+    let tan_y = (fov_y / 2.0).tan() / 1.05;
+    let tan_x = tan_y * oriented.aspect();
+    let size = (hi - lo).length().max(1e-6);
+    let distance = (0..8)
+        .map(|corner| {
+            let pick = |bit: usize, l: f64, h: f64| if corner & bit != 0 { h } else { l };
+            let c = DVec3::new(
+                pick(1, lo.x, hi.x),
+                pick(2, lo.y, hi.y),
+                pick(4, lo.z, hi.z),
+            ) - centre;
+            let along = c.dot(view);
+            let needed_x = c.dot(oriented.right()).abs() / tan_x - along;
+            let needed_y = c.dot(oriented.up()).abs() / tan_y - along;
+            needed_x.max(needed_y).max(0.01 * size - along)
+        })
+        .fold(0.0, f64::max);
     Camera::new(
-        position,
+        centre - distance * view,
         orientation,
         fov_y,
-        90f64.to_radians(),
+        FRAC_PI_2,
         width,
         height,
     )

@@ -12,8 +12,11 @@ const LOAD_OPTIONS: tobj::LoadOptions = tobj::LoadOptions {
     ignore_lines: true,
 };
 
-/// Loads an OBJ as one mesh (all its objects and groups merged, in file order). The colour is the
-/// `Kd` of the first material that has one, else grey.
+/// Colour of triangles without a material.
+const DEFAULT_COLOR: Vec3 = Vec3::splat(0.8);
+
+/// Loads an OBJ as one mesh (all its objects and groups merged, in file order); each triangle takes
+/// the `Kd` of its object's material, else grey.
 pub fn load(path: &Path, name: &str) -> Result<Mesh, SceneError> {
     if !path.is_file() {
         let what = if path.exists() {
@@ -29,9 +32,17 @@ pub fn load(path: &Path, name: &str) -> Result<Mesh, SceneError> {
     }
     let (models, materials) =
         tobj::load_obj(path, &LOAD_OPTIONS).map_err(|e| obj_error(path, e))?;
+    let kd: Vec<Option<Vec3>> = materials
+        .map(|m| m.iter().map(|m| m.diffuse.map(Vec3::from)).collect())
+        .unwrap_or_default();
     let mut positions = Vec::new();
     let mut triangles = Vec::new();
+    let mut triangle_colors = Vec::new();
     for model in &models {
+        let model_color = model
+            .mesh
+            .material_id
+            .and_then(|m| kd.get(m).copied().flatten());
         let base = positions.len() as u32;
         positions.extend(
             model
@@ -47,16 +58,17 @@ pub fn load(path: &Path, name: &str) -> Result<Mesh, SceneError> {
                 .chunks_exact(3)
                 .map(|t| [base + t[0], base + t[1], base + t[2]]),
         );
+        triangle_colors.resize(triangles.len(), model_color.unwrap_or(DEFAULT_COLOR));
     }
-    let color = materials
-        .ok()
-        .and_then(|m| m.iter().find_map(|m| m.diffuse))
-        .map_or(Vec3::splat(0.8), Vec3::from);
+    if triangle_colors.iter().all(|&c| c == DEFAULT_COLOR) {
+        triangle_colors.clear();
+    }
     Ok(Mesh {
         name: name.to_string(),
         positions,
         triangles,
-        color,
+        color: DEFAULT_COLOR,
+        triangle_colors,
     })
 }
 

@@ -270,12 +270,14 @@ pub(super) fn parse(text: &str, file: &Path, base: &Path) -> Result<Scene, Scene
     let (width, height) = image_size(&cx, spec.image.as_ref())?;
     let meshes = meshes(&mut cx, &spec.mesh, base)?;
     let instances = instances(&mut cx, spec.instance, &meshes)?;
+    let framed_camera = spec.camera.is_none();
     let camera = match spec.camera {
         Some(c) => camera(&mut cx, c, width, height)?,
         None => framing_camera(&meshes, &instances, width, height),
     };
     Ok(Scene {
         camera,
+        framed_camera,
         meshes,
         instances,
         warnings: cx.warnings,
@@ -379,6 +381,7 @@ fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>
         };
         if let Some(color) = cx.color(&format!("{prefix}.color"), spec.color)? {
             mesh.color = color;
+            mesh.triangle_colors.clear();
         }
         meshes.push(mesh);
     }
@@ -433,6 +436,7 @@ fn builtin_mesh(
         positions: geometry.0,
         triangles: geometry.1,
         color: Vec3::splat(0.8),
+        triangle_colors: Vec::new(),
     })
 }
 
@@ -511,9 +515,7 @@ fn instance(
         rotation,
         scale,
     };
-    let color = cx
-        .color(&field("color"), spec.color)?
-        .unwrap_or(meshes[mesh].color);
+    let color = cx.color(&field("color"), spec.color)?;
     let placed = Instance {
         mesh,
         transform,

@@ -9,7 +9,9 @@ fn parse(text: &str) -> Result<Scene, SceneError> {
 }
 
 fn error(text: &str) -> String {
-    parse(text).expect_err("the scene must be refused").to_string()
+    parse(text)
+        .expect_err("the scene must be refused")
+        .to_string()
 }
 
 const CUBE: &str = "[[mesh]]\nname = \"c\"\nbuiltin = \"cube\"\n";
@@ -42,7 +44,11 @@ fn documented_example_parses_with_exact_meanings() {
 #[test]
 fn three_orientation_forms_agree() {
     let with = |orientation: &str| {
-        parse(&format!("[camera]\nposition = [0, 0, 0]\n{orientation}\n{CUBE}")).unwrap().camera
+        parse(&format!(
+            "[camera]\nposition = [0, 0, 0]\n{orientation}\n{CUBE}"
+        ))
+        .unwrap()
+        .camera
     };
     // A quarter turn about +Y: the camera looks down −X.
     let s = std::f64::consts::FRAC_1_SQRT_2;
@@ -57,22 +63,38 @@ fn three_orientation_forms_agree() {
 
 #[test]
 fn scale_may_be_one_number_and_integers_are_numbers() {
-    let scene = parse(&format!("{CUBE}[[instance]]\nmesh = \"c\"\nscale = 2\ntranslation = [1, 2, 3]\n")).unwrap();
+    let scene = parse(&format!(
+        "{CUBE}[[instance]]\nmesh = \"c\"\nscale = 2\ntranslation = [1, 2, 3]\n"
+    ))
+    .unwrap();
     assert_eq!(scene.instances[0].transform.scale, DVec3::splat(2.0));
-    assert_eq!(scene.instances[0].transform.translation, DVec3::new(1.0, 2.0, 3.0));
+    assert_eq!(
+        scene.instances[0].transform.translation,
+        DVec3::new(1.0, 2.0, 3.0)
+    );
 }
 
 #[test]
 fn non_unit_quaternion_is_renormalised_with_a_warning() {
-    let scene = parse(&format!("{CUBE}[[instance]]\nmesh = \"c\"\nrotation = [0, 0, 0, 2]\n")).unwrap();
+    let scene = parse(&format!(
+        "{CUBE}[[instance]]\nmesh = \"c\"\nrotation = [0, 0, 0, 2]\n"
+    ))
+    .unwrap();
     assert_eq!(scene.instances[0].transform.rotation, Quaternion::IDENTITY);
     assert_eq!(scene.warnings.len(), 1);
-    assert!(scene.warnings[0].contains("instance[0].rotation"), "{}", scene.warnings[0]);
+    assert!(
+        scene.warnings[0].contains("instance[0].rotation"),
+        "{}",
+        scene.warnings[0]
+    );
 }
 
 #[test]
 fn missing_camera_frames_the_scene() {
-    let scene = parse(&format!("{CUBE}[[instance]]\nmesh = \"c\"\ntranslation = [10, 0, 0]\n")).unwrap();
+    let scene = parse(&format!(
+        "{CUBE}[[instance]]\nmesh = \"c\"\ntranslation = [10, 0, 0]\n"
+    ))
+    .unwrap();
     let c = &scene.camera;
     let to_centre = (DVec3::new(10.0, 0.0, 0.0) - c.position).normalize();
     assert!(c.view_normal().dot(to_centre) > 0.999_999);
@@ -114,6 +136,9 @@ fn errors_name_file_and_field() {
     for (text, location) in cases {
         let message = error(text);
         assert!(message.starts_with("test.toml: "), "{message}");
-        assert!(message.contains(location), "expected '{location}' in: {message}");
+        assert!(
+            message.contains(location),
+            "expected '{location}' in: {message}"
+        );
     }
 }

@@ -1,0 +1,245 @@
+//! The command line on real scenes: outputs, exact analytic depths, determinism, --help, stats.
+
+mod common;
+use common::*;
+use std::fs;
+
+#[test]
+fn no_arguments_renders_the_default_scene_to_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let stderr = quatrace_ok(dir.path(), &["render"]);
+    assert!(stderr.contains("Mrays/s"), "summary line: {stderr}");
+    let exr = read_exr(&dir.path().join("out/render.exr"));
+    assert_eq!((exr.width, exr.height), (960, 540));
+    let names: Vec<&str> = exr.channels.keys().map(String::as_str).collect();
+    assert_eq!(names, ["A", "B", "G", "R", "Z"]);
+    let png = fs::read(dir.path().join("out/render.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    // Coverage and depth agree: A = 1 exactly where Z is finite.
+    let (a, z) = (exr.channel("A"), exr.channel("Z"));
+    assert!(a.iter().zip(z).all(|(&a, &z)| (a == 1.0) == z.is_finite()));
+    let covered = a.iter().filter(|&&a| a == 1.0).count();
+    assert!(covered > a.len() / 3, "the default scene fills the frame");
+    assert!(z.iter().all(|&z| z.is_finite() || z == f32::INFINITY));
+}
+
+/// A square wall facing the camera at planar depth 5, for θ across (0, π): every covered pixel must
+/// have Z = 5 (to f32 rounding), and pixels off the wall Z = +inf with A = 0.
+#[test]
+fn planar_depth_is_exact_for_every_theta() {
+    let dir = tempfile::tempdir().unwrap();
+    for theta in [20.0, 60.0, 90.0, 135.0, 160.0] {
+        let scene = format!(
+            "[camera]\nposition = [0.3, -0.2, 0.0]\nfov_y_deg = 60.0\ntheta_deg = {theta}\n\
+             [image]\nwidth = 64\nheight = 48\n\
+             [[mesh]]\nname = \"wall\"\nbuiltin = \"plane\"\n\
+             [[instance]]\nmesh = \"wall\"\ntranslation = [0.0, 0.0, -5.0]\naxis = [1, 0, 0]\nangle_deg = 90\nscale = 2.0\n"
+        );
+        let path = dir.path().join("wall.toml");
+        fs::write(&path, scene).unwrap();
+        quatrace_ok(dir.path(), &["render", "wall.toml", "-o", "wall.exr", "-q"]);
+        let exr = read_exr(&dir.path().join("wall.exr"));
+        let (a, z) = (exr.channel("A"), exr.channel("Z"));
+        let mut covered = 0;
+        for (&a, &z) in a.iter().zip(z) {
+            if a == 1.0 {
+                covered += 1;
+                assert!(
+                    (z - 5.0).abs() <= 5.0 * 4.0 * f32::EPSILON,
+                    "θ = {theta}: Z = {z}"
+                );
+            } else {
+                assert_eq!((a, z), (0.0, f32::INFINITY));
+            }
+        }
+        // The wall spans x ∈ [-2, 2], y ∈ [-2, 2] at depth 5 seen through a 60° fov: some pixels
+        // see it, some see past it.
+        assert!(
+            covered > 100 && covered < a.len(),
+            "θ = {theta}: {covered} covered"
+        );
+    }
+}
+
+/// θ changes masses, not images: renders at θ = 20°, 90° and 160° cover the same pixels with
+/// the same depths (to a few ulps).
+#[test]
+fn theta_changes_no_pixel() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = fs::read_to_string(scenes_dir().join("theta_20.toml")).unwrap();
+    let mut renders = Vec::new();
+    for theta in ["20.0", "90.0", "160.0"] {
+        let text = scene.replace("theta_deg = 20.0", &format!("theta_deg = {theta}"));
+        fs::write(dir.path().join("s.toml"), text).unwrap();
+        quatrace_ok(
+            dir.path(),
+            &[
+                "render", "s.toml", "-o", "s.exr", "-q", "--width", "160", "--height", "90",
+            ],
+        );
+        renders.push(read_exr(&dir.path().join("s.exr")));
+    }
+    for other in &renders[1..] {
+        assert_eq!(other.channel("A"), renders[0].channel("A"));
+        for (&z0, &z) in renders[0].channel("Z").iter().zip(other.channel("Z")) {
+            assert!(z0 == z || (z0 - z).abs() <= z0 * 1e-5, "{z0} vs {z}");
+        }
+    }
+}
+
+#[test]
+fn output_is_bit_identical_at_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes_dir().join("many_instances.toml");
+    let scene = scene.to_str().unwrap();
+    let mut files = Vec::new();
+    for threads in ["1", "2", "7"] {
+        let out = format!("t{threads}.exr");
+        quatrace_ok(
+            dir.path(),
+            &[
+                "render",
+                scene,
+                "-o",
+                &out,
+                "--threads",
+                threads,
+                "-q",
+                "--width",
+                "200",
+                "--height",
+                "120",
+            ],
+        );
+        files.push(fs::read(dir.path().join(out)).unwrap());
+    }
+    assert!(files.iter().all(|f| *f == files[0]));
+}
+
+#[test]
+fn stats_json_has_the_documented_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes_dir().join("obj_mesh.toml");
+    quatrace_ok(
+        dir.path(),
+        &[
+            "render",
+            scene.to_str().unwrap(),
+            "-o",
+            "o.exr",
+            "--stats",
+            "s.json",
+            "-q",
+        ],
+    );
+    let stats: serde_json::Value =
+        serde_json::from_slice(&fs::read(dir.path().join("s.json")).unwrap()).unwrap();
+    for key in [
+        "triangles",
+        "instances",
+        "width",
+        "height",
+        "build_ms",
+        "trace_ms",
+        "mrays_per_s",
+    ] {
+        assert!(
+            stats.get(key).is_some_and(|v| v.is_number()),
+            "key {key} in {stats}"
+        );
+    }
+    assert_eq!(stats["triangles"], 4 * 8);
+    assert_eq!(stats["instances"], 4);
+}
+
+#[test]
+fn every_scene_renders_and_sees_something() {
+    let dir = tempfile::tempdir().unwrap();
+    for entry in fs::read_dir(scenes_dir()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let stderr = quatrace_ok(
+            dir.path(),
+            &[
+                "render",
+                path.to_str().unwrap(),
+                "-o",
+                "s.exr",
+                "--png",
+                "s.png",
+                "--depth-png",
+                "d.png",
+                "--width",
+                "96",
+                "--height",
+                "64",
+            ],
+        );
+        assert!(!stderr.contains("warning"), "{}: {stderr}", path.display());
+        let exr = read_exr(&dir.path().join("s.exr"));
+        let covered = exr.channel("A").iter().filter(|&&a| a == 1.0).count();
+        assert!(
+            covered > 96 * 64 / 20,
+            "{}: only {covered} pixels covered",
+            path.display()
+        );
+    }
+}
+
+#[test]
+fn bare_obj_is_framed_by_an_automatic_camera() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = scenes_dir().join("meshes/tetra_pair.obj");
+    quatrace_ok(
+        dir.path(),
+        &[
+            "render",
+            obj.to_str().unwrap(),
+            "-o",
+            "t.exr",
+            "-q",
+            "--width",
+            "80",
+            "--height",
+            "60",
+        ],
+    );
+    let exr = read_exr(&dir.path().join("t.exr"));
+    assert_eq!((exr.width, exr.height), (80, 60));
+    let a = exr.channel("A");
+    let covered = a.iter().filter(|&&a| a == 1.0).count();
+    assert!(covered > a.len() / 10, "{covered} covered");
+    // Framed: nothing touches the image border.
+    for j in 0..60 {
+        for i in 0..80 {
+            if i == 0 || j == 0 || i == 79 || j == 59 {
+                assert_eq!(a[j * 80 + i], 0.0, "pixel ({i}, {j}) on the border");
+            }
+        }
+    }
+}
+
+#[test]
+fn help_explains_options_and_the_camera_convention() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = quatrace(dir.path(), &["render", "--help"]);
+    assert!(out.status.success());
+    let help = String::from_utf8_lossy(&out.stdout);
+    for needle in [
+        "--output",
+        "--png",
+        "--depth-png",
+        "--width",
+        "--height",
+        "--threads",
+        "--quiet",
+        "--stats",
+        "Camera convention",
+        "[x, y, z, w]",
+        "t/sinθ",
+    ] {
+        assert!(help.contains(needle), "--help lacks {needle}");
+    }
+}
