@@ -261,8 +261,7 @@ impl Context<'_> {
 
 /// Parses and validates a TOML scene; mesh paths are relative to `base`.
 pub(super) fn parse(text: &str, file: &Path, base: &Path) -> Result<Scene, SceneError> {
-    let spec: SceneSpec = toml::from_str(text)
-        .map_err(|e| SceneError::new(file, "TOML", e.to_string().trim_end().to_string()))?;
+    let spec: SceneSpec = toml::from_str(text).map_err(|e| toml_error(file, text, &e))?;
     let mut cx = Context {
         file,
         warnings: Vec::new(),
@@ -282,6 +281,53 @@ pub(super) fn parse(text: &str, file: &Path, base: &Path) -> Result<Scene, Scene
         instances,
         warnings: cx.warnings,
     })
+}
+
+/// A TOML error located by line and column, with the nearest valid key suggested for an unknown one.
+fn toml_error(file: &Path, text: &str, error: &toml::de::Error) -> SceneError {
+    let location = error.span().map_or("TOML".to_string(), |span| {
+        let before = &text[..span.start.min(text.len())];
+        let line = before.matches('\n').count() + 1;
+        let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+        format!("line {line}, column {column}")
+    });
+    let message = error.message().trim_end().to_string();
+    let suggestion = unknown_field_suggestion(&message)
+        .map_or(String::new(), |s| format!(" (did you mean `{s}`?)"));
+    SceneError::new(file, location, message + &suggestion)
+}
+
+/// For serde's "unknown field `x`, expected one of `a`, `b`" message: the expected name nearest to
+/// `x` in edit distance, if it is near enough to be a likely typo.
+fn unknown_field_suggestion(message: &str) -> Option<String> {
+    let rest = message.strip_prefix("unknown field `")?;
+    let (unknown, expected) = rest.split_once('`')?;
+    expected
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .map(|candidate| (edit_distance(unknown, candidate), candidate))
+        .min()
+        .filter(|&(d, candidate)| d <= candidate.len().max(unknown.len()) / 2)
+        .map(|(_, candidate)| candidate.to_string())
+}
+
+/// Levenshtein distance between two short keys.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let next = (diagonal + usize::from(ca != cb))
+                .min(row[j] + 1)
+                .min(row[j + 1] + 1);
+            diagonal = row[j + 1];
+            row[j + 1] = next;
+        }
+    }
+    row[b.len()]
 }
 
 fn image_size(cx: &Context, image: Option<&ImageSpec>) -> Result<(u32, u32), SceneError> {
@@ -532,4 +578,18 @@ fn instance(
         ));
     }
     Ok(placed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_keys_get_the_nearest_valid_key() {
+        let m = "unknown field `fovy_deg`, expected one of `position`, `rotation`, `fov_y_deg`, `theta_deg`";
+        assert_eq!(unknown_field_suggestion(m).as_deref(), Some("fov_y_deg"));
+        let m = "unknown field `banana`, expected one of `position`, `rotation`";
+        assert_eq!(unknown_field_suggestion(m), None);
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+    }
 }

@@ -1,0 +1,164 @@
+//! Hostile input: every file in `tests/bad_inputs/` (its first line says `# expect: TEXT`) must be
+//! refused with exit code 1, a message naming the file and TEXT (the field or line), no panic, and
+//! no output file; bad flags exit with 2.
+
+mod common;
+use common::*;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+fn corpus() -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad_inputs");
+    let mut files: Vec<PathBuf> = fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    files
+}
+
+fn expectation(path: &Path) -> String {
+    let bytes = fs::read(path).unwrap();
+    let first = bytes.split(|&b| b == b'\n').next().unwrap();
+    let first = std::str::from_utf8(first).unwrap();
+    first
+        .strip_prefix("# expect: ")
+        .unwrap_or_else(|| panic!("{} lacks '# expect: '", path.display()))
+        .to_string()
+}
+
+#[test]
+fn every_bad_input_is_refused_clearly() {
+    let files = corpus();
+    assert!(files.len() >= 40, "corpus of {} files", files.len());
+    for path in files {
+        let dir = tempfile::tempdir().unwrap();
+        let out = quatrace(
+            dir.path(),
+            &[
+                "render",
+                path.to_str().unwrap(),
+                "-o",
+                "out.exr",
+                "--png",
+                "out.png",
+            ],
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let name = path.file_name().unwrap().to_str().unwrap();
+        assert_eq!(out.status.code(), Some(1), "{name}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{name}: {stderr}");
+        let expected = expectation(&path);
+        let first_line = stderr.lines().next().unwrap_or("");
+        assert!(first_line.starts_with("error: "), "{name}: {stderr}");
+        assert!(
+            first_line.contains(&expected),
+            "{name}: expected '{expected}' in: {stderr}"
+        );
+        let named_file = if name.starts_with("scene_references") {
+            &expected
+        } else {
+            name
+        };
+        assert!(
+            first_line.contains(named_file),
+            "{name}: the message must name the file: {stderr}"
+        );
+        assert_eq!(
+            fs::read_dir(dir.path()).unwrap().count(),
+            0,
+            "{name}: left files behind"
+        );
+    }
+}
+
+#[test]
+fn a_non_unit_quaternion_is_renormalised_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = "[camera]\nposition = [0, 0, 5]\nrotation = [0, 0, 0, 3]\n[image]\nwidth = 16\nheight = 16\n\
+                 [[mesh]]\nname = \"c\"\nbuiltin = \"cube\"\n[[instance]]\nmesh = \"c\"\n";
+    fs::write(dir.path().join("s.toml"), scene).unwrap();
+    let stderr = quatrace_ok(dir.path(), &["render", "s.toml", "-o", "s.exr", "-q"]);
+    assert!(
+        stderr.contains("warning: s.toml: camera.rotation"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("renormalised"), "{stderr}");
+}
+
+#[test]
+fn degenerate_triangles_are_counted_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 2 4\nf 1 1 3\nf 3 3 3\n";
+    fs::write(dir.path().join("m.obj"), obj).unwrap();
+    let stderr = quatrace_ok(dir.path(), &["render", "m.obj", "-o", "m.exr", "-q"]);
+    let warnings: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("warning"))
+        .collect();
+    assert_eq!(warnings.len(), 1, "{stderr}");
+    assert!(warnings[0].contains("3 degenerate"), "{stderr}");
+}
+
+fn assert_usage_error(args: &[&str], expected: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    fs::write(
+        dir.path().join("s.toml"),
+        "[[mesh]]\nname = \"c\"\nbuiltin = \"cube\"\n",
+    )
+    .unwrap();
+    let out = quatrace(dir.path(), args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+    assert!(
+        stderr.contains(expected),
+        "{args:?}: expected '{expected}' in {stderr}"
+    );
+    assert!(!stderr.contains("panicked"));
+    let left: Vec<_> = fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left, ["s.toml"], "{args:?} left files behind");
+}
+
+#[test]
+fn bad_flags_are_usage_errors() {
+    assert_usage_error(
+        &["render", "s.toml", "-o", "missing/dir/out.exr"],
+        "does not exist",
+    );
+    assert_usage_error(&["render", "s.toml", "-o", "s.toml"], "overwrite the input");
+    assert_usage_error(
+        &["render", "s.toml", "-o", "o.exr", "--width", "0"],
+        "--width",
+    );
+    assert_usage_error(
+        &["render", "s.toml", "-o", "o.exr", "--height", "99999999"],
+        "--height",
+    );
+    assert_usage_error(
+        &[
+            "render", "s.toml", "-o", "o.exr", "--width", "30000", "--height", "30000",
+        ],
+        "exceeds the limit",
+    );
+    assert_usage_error(
+        &["render", "s.toml", "-o", "o.exr", "--threads", "0"],
+        "--threads",
+    );
+    assert_usage_error(&["render", "s.toml", "-o", "o.exr", "--bogus"], "--bogus");
+    assert_usage_error(&["paint"], "paint");
+}
+
+#[test]
+fn a_missing_scene_file_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = quatrace(dir.path(), &["render", "nowhere.toml", "-o", "o.exr"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr.contains("nowhere.toml") && stderr.contains("cannot read"),
+        "{stderr}"
+    );
+}
