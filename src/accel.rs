@@ -69,19 +69,26 @@ pub struct WorldRay {
     pub direction: DVec3,
 }
 
-/// A ray prepared for one space: obvhs's box-test form plus Woop's shear constants.
+/// A ray prepared for one space: obvhs's box-test form plus Woop's shear, as dot-product rows.
 #[derive(Clone, Copy, Debug)]
 struct PreparedRay {
     ray: Ray,
-    /// Axis permutation `(kx, ky, kz)`: `kz` is the dominant direction axis.
-    axes: [usize; 3],
-    /// Shear `(Sx, Sy, Sz) = (dx/dz, dy/dz, 1/dz)` in the permuted axes.
-    shear: Vec3A,
+    /// `e_kx − Sx·e_kz`: `A·shear_x = A[kx] − Sx·A[kz]` exactly (the other products are 0 or exact).
+    shear_x: Vec3A,
+    /// `e_ky − Sy·e_kz`.
+    shear_y: Vec3A,
+    /// `Sz·e_kz`.
+    scale_z: Vec3A,
 }
 
 fn safe_reciprocal(d: f32) -> f32 {
     let magnitude = d.abs().max(MIN_DIRECTION);
     1.0 / magnitude.copysign(d)
+}
+
+/// The unit vector along axis `k`.
+fn axis(k: usize) -> Vec3A {
+    Vec3A::AXES[k]
 }
 
 impl PreparedRay {
@@ -100,18 +107,9 @@ impl PreparedRay {
             tmin: NEAR_MASS,
             tmax: f32::INFINITY,
         };
-        let abs = direction.abs();
-        let kz = if abs.x > abs.y {
-            if abs.x > abs.z {
-                0
-            } else {
-                2
-            }
-        } else if abs.y > abs.z {
-            1
-        } else {
-            2
-        };
+        // Woop et al.: kz is the dominant axis; kx, ky follow cyclically, swapped for a negative
+        // dz so that the winding of the sheared triangle is preserved.
+        let kz = direction.abs().max_position();
         let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
         if direction[kz] < 0.0 {
             std::mem::swap(&mut kx, &mut ky);
@@ -119,8 +117,9 @@ impl PreparedRay {
         let dz = direction[kz];
         Self {
             ray,
-            axes: [kx, ky, kz],
-            shear: Vec3A::new(direction[kx] / dz, direction[ky] / dz, 1.0 / dz),
+            shear_x: axis(kx) - (direction[kx] / dz) * axis(kz),
+            shear_y: axis(ky) - (direction[ky] / dz) * axis(kz),
+            scale_z: (1.0 / dz) * axis(kz),
         }
     }
 
@@ -129,13 +128,11 @@ impl PreparedRay {
     /// exactly zero is recomputed in `f64`. Returns `(t, b1, b2)` for `t` in `[NEAR_MASS, t_max]`.
     #[inline(always)]
     fn intersect(&self, tri: &[Vec3A; 3], t_max: f32) -> Option<(f32, Vec2)> {
-        let [kx, ky, kz] = self.axes;
-        let s = self.shear;
         let o = self.ray.origin;
         let (a, b, c) = (tri[0] - o, tri[1] - o, tri[2] - o);
-        let (ax, ay) = (a[kx] - s.x * a[kz], a[ky] - s.y * a[kz]);
-        let (bx, by) = (b[kx] - s.x * b[kz], b[ky] - s.y * b[kz]);
-        let (cx, cy) = (c[kx] - s.x * c[kz], c[ky] - s.y * c[kz]);
+        let (ax, ay) = (a.dot(self.shear_x), a.dot(self.shear_y));
+        let (bx, by) = (b.dot(self.shear_x), b.dot(self.shear_y));
+        let (cx, cy) = (c.dot(self.shear_x), c.dot(self.shear_y));
         let mut u = cx * by - cy * bx;
         let mut v = ax * cy - ay * cx;
         let mut w = bx * ay - by * ax;
@@ -154,9 +151,12 @@ impl PreparedRay {
         if det == 0.0 {
             return None;
         }
-        let (az, bz, cz) = (s.z * a[kz], s.z * b[kz], s.z * c[kz]);
-        let t_scaled = u * az + v * bz + w * cz;
-        let t = t_scaled / det;
+        let (az, bz, cz) = (
+            a.dot(self.scale_z),
+            b.dot(self.scale_z),
+            c.dot(self.scale_z),
+        );
+        let t = (u * az + v * bz + w * cz) / det;
         if !(t >= NEAR_MASS && t <= t_max && t.is_finite()) {
             return None;
         }
@@ -182,30 +182,40 @@ fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
     let adjusted_origin = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
     let slack = SLAB_ROUNDING * adjusted_origin.abs()
         + (SLAB_ROUNDING * 256.0 + QUANTIZATION_SLACK) * adjusted_dir_inv.abs();
-    let negative = ray.direction.cmplt(Vec3A::ZERO);
+    let planes = [
+        (&node.child_min_x, &node.child_max_x),
+        (&node.child_min_y, &node.child_max_y),
+        (&node.child_min_z, &node.child_max_z),
+    ];
+    let mut t_min = [ray.tmin; 8];
+    let mut t_max = [ray.tmax; 8];
+    for (k, (lo, hi)) in planes.into_iter().enumerate() {
+        let (near, far) = if ray.direction[k] < 0.0 {
+            (hi, lo)
+        } else {
+            (lo, hi)
+        };
+        let (scale, offset, margin) = (adjusted_dir_inv[k], adjusted_origin[k], slack[k]);
+        for child in 0..8 {
+            let entry = f32::from(near[child]) * scale + offset - margin;
+            let exit = f32::from(far[child]) * scale + offset + margin;
+            t_min[child] = if entry > t_min[child] {
+                entry
+            } else {
+                t_min[child]
+            };
+            t_max[child] = if exit < t_max[child] {
+                exit
+            } else {
+                t_max[child]
+            };
+        }
+    }
     let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
     let mut hit_mask = 0;
     for child in 0..8 {
-        let lo = Vec3A::new(
-            f32::from(node.child_min_x[child]),
-            f32::from(node.child_min_y[child]),
-            f32::from(node.child_min_z[child]),
-        );
-        let hi = Vec3A::new(
-            f32::from(node.child_max_x[child]),
-            f32::from(node.child_max_y[child]),
-            f32::from(node.child_max_z[child]),
-        );
-        let near = Vec3A::select(negative, hi, lo);
-        let far = Vec3A::select(negative, lo, hi);
-        let t_near = near * adjusted_dir_inv + adjusted_origin - slack;
-        let t_far = far * adjusted_dir_inv + adjusted_origin + slack;
-        let t_min = t_near.max_element().max(ray.tmin);
-        let t_max = t_far.min_element().min(ray.tmax);
-        if t_min <= t_max {
-            let child_bits = extract_byte64(child_bits8, child);
-            let bit_index = extract_byte64(bit_index8, child);
-            hit_mask |= child_bits << bit_index;
+        if t_min[child] <= t_max[child] {
+            hit_mask |= extract_byte64(child_bits8, child) << extract_byte64(bit_index8, child);
         }
     }
     hit_mask

@@ -186,6 +186,7 @@ pub struct PerspectiveSandwich {
     pub theta: f64,
     forward: Quaternion,
     inverse: Quaternion,
+    cot_theta: f64,
 }
 
 impl PerspectiveSandwich {
@@ -197,6 +198,7 @@ impl PerspectiveSandwich {
             theta,
             forward: Quaternion::in_plane(unit_normal, -theta / 2.0),
             inverse: Quaternion::in_plane(unit_normal, theta / 2.0),
+            cot_theta: 1.0 / theta.tan(),
         }
     }
 
@@ -221,7 +223,7 @@ impl PerspectiveSandwich {
     /// the inverse sandwich gives the pure vector `cscθ N + w`. Along it, the ray parameter of a hit
     /// equals the rasterizer's mass (MATH.md).
     pub fn ray_direction(&self, image_offset: DVec3) -> DVec3 {
-        let image_point = Quaternion::new(1.0, self.normal / self.theta.tan() + image_offset);
+        let image_point = Quaternion::new(1.0, self.cot_theta * self.normal + image_offset);
         self.unproject(image_point).vector
     }
 }
