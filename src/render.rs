@@ -78,3 +78,65 @@ fn shade(scene: &Scene, ray: &WorldRay, hit: &Hit) -> Sample {
         depth: scene.camera.depth_from_mass(f64::from(hit.t)) as f32,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DVec3;
+    use obvhs::BvhBuildParams;
+    use std::path::Path;
+
+    fn scene(name: &str) -> Scene {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenes")
+            .join(name);
+        let mut scene = Scene::load(&path).unwrap();
+        scene.set_resolution(120, 80);
+        scene
+    }
+
+    /// Z is the planar depth `(P − E)·N` of the hit point, where P is rebuilt independently from
+    /// the hit's instance, triangle and barycentrics (measured worst: 4.8e-7 of the distance; asserted: 2e-6), for θ far from 90° too.
+    #[test]
+    fn z_is_the_planar_depth_of_the_hit_point() {
+        for name in [
+            "theta_20.toml",
+            "theta_160.toml",
+            "many_instances.toml",
+            "rolled_camera.toml",
+        ] {
+            let scene = scene(name);
+            let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+            let film = render(&scene, &accel, &ProgressBar::hidden());
+            let camera = &scene.camera;
+            let mut checked = 0;
+            for j in 0..camera.height {
+                for i in 0..camera.width {
+                    let ray = WorldRay {
+                        origin: camera.position,
+                        direction: camera.pixel_ray_direction(i, j),
+                    };
+                    let z = film.z[(j * camera.width + i) as usize];
+                    let Some(hit) = accel.intersect(&ray) else {
+                        assert_eq!(z, f32::INFINITY);
+                        continue;
+                    };
+                    let instance = &scene.instances[hit.instance as usize];
+                    let [a, b, c] = scene.meshes[instance.mesh]
+                        .triangle_vertices(hit.primitive as usize)
+                        .map(|v| instance.transform.world_from_local_point(v.as_dvec3()));
+                    let (b1, b2) = (f64::from(hit.barycentrics.x), f64::from(hit.barycentrics.y));
+                    let p: DVec3 = a * (1.0 - b1 - b2) + b * b1 + c * b2;
+                    let depth = (p - camera.position).dot(camera.view_normal());
+                    let scale = (p - camera.position).length();
+                    assert!(
+                        (f64::from(z) - depth).abs() <= 2e-6 * scale,
+                        "{name} ({i}, {j}): Z {z} vs {depth}"
+                    );
+                    checked += 1;
+                }
+            }
+            assert!(checked > 1000, "{name}: {checked} hits checked");
+        }
+    }
+}

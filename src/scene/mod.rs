@@ -187,8 +187,8 @@ impl Scene {
         let name = path
             .file_stem()
             .map_or("mesh".into(), |s| s.to_string_lossy().into_owned());
-        let mesh = obj::load(path, &name)?;
         let mut warnings = Vec::new();
+        let mesh = obj::load(path, &name, &mut warnings)?;
         obj::check_mesh(&mesh, path, &name, &mut warnings)?;
         let instances = vec![Instance {
             mesh: 0,

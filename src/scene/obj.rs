@@ -17,7 +17,7 @@ const DEFAULT_COLOR: Vec3 = Vec3::splat(0.8);
 
 /// Loads an OBJ as one mesh (all its objects and groups merged, in file order); each triangle takes
 /// the `Kd` of its object's material, else grey.
-pub fn load(path: &Path, name: &str) -> Result<Mesh, SceneError> {
+pub fn load(path: &Path, name: &str, warnings: &mut Vec<String>) -> Result<Mesh, SceneError> {
     if !path.is_file() {
         let what = if path.exists() {
             "is not a file"
@@ -32,9 +32,19 @@ pub fn load(path: &Path, name: &str) -> Result<Mesh, SceneError> {
     }
     let (models, materials) =
         tobj::load_obj(path, &LOAD_OPTIONS).map_err(|e| obj_error(path, e))?;
-    let kd: Vec<Option<Vec3>> = materials
-        .map(|m| m.iter().map(|m| m.diffuse.map(Vec3::from)).collect())
-        .unwrap_or_default();
+    let kd: Vec<Option<Vec3>> = match materials {
+        Ok(materials) => materials
+            .iter()
+            .map(|m| m.diffuse.map(Vec3::from))
+            .collect(),
+        Err(e) => {
+            warnings.push(format!(
+                "{}: mesh '{name}': its materials could not be loaded ({e}); it is drawn grey",
+                path.display()
+            ));
+            Vec::new()
+        }
+    };
     let mut positions = Vec::new();
     let mut triangles = Vec::new();
     let mut triangle_colors = Vec::new();

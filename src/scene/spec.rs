@@ -269,6 +269,12 @@ pub(super) fn parse(text: &str, file: &Path, base: &Path) -> Result<Scene, Scene
     let (width, height) = image_size(&cx, spec.image.as_ref())?;
     let meshes = meshes(&mut cx, &spec.mesh, base)?;
     let instances = instances(&mut cx, spec.instance, &meshes)?;
+    if instances.is_empty() {
+        cx.warn(
+            "instance",
+            "the scene places no [[instance]]: the image will be empty",
+        );
+    }
     let framed_camera = spec.camera.is_none();
     let camera = match spec.camera {
         Some(c) => camera(&mut cx, c, width, height)?,
@@ -413,7 +419,7 @@ fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>
                         format!("the OBJ {} does not exist or is not a file", full.display()),
                     ));
                 }
-                let mesh = obj::load(&full, &spec.name)?;
+                let mesh = obj::load(&full, &spec.name, &mut cx.warnings)?;
                 obj::check_mesh(&mesh, &full, &spec.name, &mut cx.warnings)?;
                 mesh
             }
