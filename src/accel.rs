@@ -5,42 +5,30 @@
 //! Closest hits are totally ordered by `(t, instance, primitive)`, so the answer never depends on the
 //! BVH's shape or traversal order: a brute-force loop over all triangles gives the identical hit.
 
+mod traversal;
+mod triangle;
+
 use crate::scene::{Mesh, Scene};
 use crate::transform::InstanceTransform;
-use glam::{DVec3, UVec2, Vec2, Vec3A};
+use glam::{DVec3, Vec2, Vec3, Vec3A};
 use obvhs::{
     aabb::Aabb,
-    cwbvh::builder::build_cwbvh,
-    cwbvh::builder::build_cwbvh_from_tris,
-    cwbvh::node::{extract_byte64, CwBvhNode},
+    cwbvh::builder::{build_cwbvh, build_cwbvh_from_tris},
+    cwbvh::node::CwBvhNode,
     cwbvh::CwBvh,
-    ray::Ray,
-    traverse,
     triangle::Triangle,
     BvhBuildParams,
 };
+use std::cell::Cell;
+use std::collections::HashSet;
+use std::hash::BuildHasherDefault;
 use std::time::Duration;
+use traversal::{intersect_node, octant_inv4, traverse, TraversalStack};
+use triangle::PreparedRay;
 
 /// Hits with a ray parameter (= mass) below this are ignored: the ray tracer's near plane in mass.
 /// The node test clips at the same value.
 pub const NEAR_MASS: f32 = 1e-4;
-
-/// obvhs's traversal stack holds 32 entries and does not check bounds; one entry per level is used.
-const MAX_BVH_DEPTH: usize = 31;
-
-/// Smallest direction component magnitude used for the reciprocal, so that box tests never form
-/// `0 · ∞` (NaN) for axis-parallel rays.
-const MIN_DIRECTION: f32 = 1e-20;
-
-/// Errors from building the acceleration structures.
-#[derive(Debug, thiserror::Error)]
-pub enum AccelError {
-    /// A BVH deeper than obvhs's fixed traversal stack would overflow it.
-    #[error(
-        "the BVH of {what} is {depth} levels deep; obvhs traverses at most {MAX_BVH_DEPTH} (degenerate geometry?)"
-    )]
-    TooDeep { what: String, depth: usize },
-}
 
 /// The closest hit of a ray.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -69,188 +57,6 @@ pub struct WorldRay {
     pub direction: DVec3,
 }
 
-/// A ray prepared for one space: obvhs's box-test form plus Woop's shear, as dot-product rows.
-#[derive(Clone, Copy, Debug)]
-struct PreparedRay {
-    ray: Ray,
-    /// `e_kx − Sx·e_kz`: `A·shear_x = A[kx] − Sx·A[kz]` exactly (the other products are 0 or exact).
-    shear_x: Vec3A,
-    /// `e_ky − Sy·e_kz`.
-    shear_y: Vec3A,
-    /// `Sz·e_kz`.
-    scale_z: Vec3A,
-}
-
-fn safe_reciprocal(d: f32) -> f32 {
-    let magnitude = d.abs().max(MIN_DIRECTION);
-    1.0 / magnitude.copysign(d)
-}
-
-/// The unit vector along axis `k`.
-fn axis(k: usize) -> Vec3A {
-    Vec3A::AXES[k]
-}
-
-impl PreparedRay {
-    fn new(origin: DVec3, direction: DVec3) -> Self {
-        let origin = origin.as_vec3a();
-        let direction = direction.as_vec3a();
-        let inv_direction = Vec3A::new(
-            safe_reciprocal(direction.x),
-            safe_reciprocal(direction.y),
-            safe_reciprocal(direction.z),
-        );
-        let ray = Ray {
-            origin,
-            direction,
-            inv_direction,
-            tmin: NEAR_MASS,
-            tmax: f32::INFINITY,
-        };
-        // Woop et al.: kz is the dominant axis; kx, ky follow cyclically, swapped for a negative
-        // dz so that the winding of the sheared triangle is preserved.
-        let kz = direction.abs().max_position();
-        let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
-        if direction[kz] < 0.0 {
-            std::mem::swap(&mut kx, &mut ky);
-        }
-        let dz = direction[kz];
-        Self {
-            ray,
-            shear_x: axis(kx) - (direction[kx] / dz) * axis(kz),
-            shear_y: axis(ky) - (direction[ky] / dz) * axis(kz),
-            scale_z: (1.0 / dz) * axis(kz),
-        }
-    }
-
-    /// Woop–Benthin–Wald watertight intersection (JCGT 2(1), 2013, Fig. 1): the triangle is sheared
-    /// into ray space, the 2D edge functions decide coverage, and an edge function that rounds to
-    /// exactly zero is recomputed in `f64`. Returns `(t, b1, b2)` for `t` in `[NEAR_MASS, t_max]`.
-    #[inline(always)]
-    fn intersect(&self, tri: &[Vec3A; 3], t_max: f32) -> Option<(f32, Vec2)> {
-        let o = self.ray.origin;
-        let (a, b, c) = (tri[0] - o, tri[1] - o, tri[2] - o);
-        let (ax, ay) = (a.dot(self.shear_x), a.dot(self.shear_y));
-        let (bx, by) = (b.dot(self.shear_x), b.dot(self.shear_y));
-        let (cx, cy) = (c.dot(self.shear_x), c.dot(self.shear_y));
-        let mut u = cx * by - cy * bx;
-        let mut v = ax * cy - ay * cx;
-        let mut w = bx * ay - by * ax;
-        if u == 0.0 || v == 0.0 || w == 0.0 {
-            let edge = |px: f32, py: f32, qx: f32, qy: f32| {
-                (f64::from(px) * f64::from(qy) - f64::from(py) * f64::from(qx)) as f32
-            };
-            u = edge(cx, cy, bx, by);
-            v = edge(ax, ay, cx, cy);
-            w = edge(bx, by, ax, ay);
-        }
-        if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
-            return None;
-        }
-        let det = u + v + w;
-        if det == 0.0 {
-            return None;
-        }
-        let (az, bz, cz) = (
-            a.dot(self.scale_z),
-            b.dot(self.scale_z),
-            c.dot(self.scale_z),
-        );
-        let t = (u * az + v * bz + w * cz) / det;
-        if !(t >= NEAR_MASS && t <= t_max && t.is_finite()) {
-            return None;
-        }
-        Some((t, Vec2::new(v, w) / det))
-    }
-}
-
-/// Relative rounding bound for the slab arithmetic below: three roundings (a difference, a product
-/// and a sum), each at most half an ulp, with room to spare.
-const SLAB_ROUNDING: f32 = 4.0 * f32::EPSILON;
-
-/// Quantized child boxes are built from `f32` differences that can round down by ~3e-5 of a
-/// quantum; this many quanta of slack cover it.
-const QUANTIZATION_SLACK: f32 = 1e-3;
-
-/// Conservative ray/child-box test for a CwBvh node (the slab test of obvhs's
-/// `CwBvhNode::intersect_ray_basic`, after Ylitie et al. 2017), widened by a bound on its own rounding
-/// error so that a ray touching a box is never culled (Ize, "Robust BVH Ray Traversal", JCGT 2013,
-/// makes the same argument for uncompressed boxes). Returns obvhs's hit mask.
-#[inline(always)]
-fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
-    let adjusted_dir_inv = node.compute_extent() * ray.inv_direction;
-    let adjusted_origin = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
-    let slack = SLAB_ROUNDING * adjusted_origin.abs()
-        + (SLAB_ROUNDING * 256.0 + QUANTIZATION_SLACK) * adjusted_dir_inv.abs();
-    let planes = [
-        (&node.child_min_x, &node.child_max_x),
-        (&node.child_min_y, &node.child_max_y),
-        (&node.child_min_z, &node.child_max_z),
-    ];
-    let mut t_min = [ray.tmin; 8];
-    let mut t_max = [ray.tmax; 8];
-    for (k, (lo, hi)) in planes.into_iter().enumerate() {
-        let (near, far) = if ray.direction[k] < 0.0 {
-            (hi, lo)
-        } else {
-            (lo, hi)
-        };
-        let (scale, offset, margin) = (adjusted_dir_inv[k], adjusted_origin[k], slack[k]);
-        for child in 0..8 {
-            let entry = f32::from(near[child]) * scale + offset - margin;
-            let exit = f32::from(far[child]) * scale + offset + margin;
-            t_min[child] = if entry > t_min[child] {
-                entry
-            } else {
-                t_min[child]
-            };
-            t_max[child] = if exit < t_max[child] {
-                exit
-            } else {
-                t_max[child]
-            };
-        }
-    }
-    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
-    let mut hit_mask = 0;
-    for child in 0..8 {
-        if t_min[child] <= t_max[child] {
-            hit_mask |= extract_byte64(child_bits8, child) << extract_byte64(bit_index8, child);
-        }
-    }
-    hit_mask
-}
-
-/// Depth (in levels) of a CwBvh, counting the root as 1.
-fn cwbvh_depth(bvh: &CwBvh) -> usize {
-    if bvh.nodes.is_empty() {
-        return 0;
-    }
-    let mut deepest = 0;
-    let mut stack = vec![(0usize, 1usize)];
-    while let Some((index, depth)) = stack.pop() {
-        deepest = deepest.max(depth);
-        let node = &bvh.nodes[index];
-        stack.extend(
-            (0..8)
-                .filter(|&child| node.imask & (1 << child) != 0)
-                .map(|child| (node.child_node_index(child) as usize, depth + 1)),
-        );
-    }
-    deepest
-}
-
-fn checked_depth(bvh: &CwBvh, what: impl FnOnce() -> String) -> Result<(), AccelError> {
-    let depth = cwbvh_depth(bvh);
-    if depth > MAX_BVH_DEPTH {
-        return Err(AccelError::TooDeep {
-            what: what(),
-            depth,
-        });
-    }
-    Ok(())
-}
-
 /// One mesh's BVH with its triangles laid out in BVH leaf order.
 pub struct Blas {
     bvh: CwBvh,
@@ -258,67 +64,142 @@ pub struct Blas {
     triangles: Vec<[Vec3A; 3]>,
     /// The mesh (OBJ) triangle index of each primitive slot.
     triangle_ids: Vec<u32>,
+    /// Zero-area triangles left out (no ray can hit them).
+    degenerate: usize,
+    /// Repeats of an earlier triangle with the same three vertex positions, left out: the earlier
+    /// one is hit at the same place and wins the tie on primitive index. (Thousands of copies would
+    /// also make obvhs's PLOC builder quadratic.)
+    duplicates: usize,
+}
+
+/// A fast, deterministic hasher for the position keys below (the multiply-rotate scheme of rustc's
+/// FxHash); the keys come from the scene, so no adversary gains from collisions beyond slowness.
+#[derive(Default)]
+struct KeyHasher(u64);
+
+impl std::hash::Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for chunk in bytes.chunks(8) {
+            let mut word = [0u8; 8];
+            word[..chunk.len()].copy_from_slice(chunk);
+            self.write_u64(u64::from_le_bytes(word));
+        }
+    }
+    fn write_u32(&mut self, value: u32) {
+        self.write_u64(u64::from(value));
+    }
+    fn write_u64(&mut self, value: u64) {
+        self.0 = (self.0.rotate_left(5) ^ value).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+/// True when a triangle has zero area (coincident or collinear vertices), decided exactly: the
+/// differences and products of `f32` coordinates are exact in `f64` up to one rounding that
+/// cannot turn a non-zero cross product into zero.
+fn is_degenerate(vertices: &[Vec3; 3]) -> bool {
+    let [a, b, c] = vertices.map(|v| v.as_dvec3());
+    (b - a).cross(c - a) == DVec3::ZERO
+}
+
+/// A cheap screen for repeated triangles: sort a 64-bit hash of each triangle's position key and
+/// look for equal neighbours (the exact check then runs only when one is found).
+fn may_have_duplicates(mesh: &Mesh) -> bool {
+    use rayon::prelude::*;
+    use std::hash::{BuildHasher, BuildHasherDefault};
+    let hasher = BuildHasherDefault::<KeyHasher>::default();
+    let mut hashes: Vec<u64> = (0..mesh.triangles.len())
+        .into_par_iter()
+        .map(|i| hasher.hash_one(position_key(&mesh.triangle_vertices(i))))
+        .collect();
+    hashes.par_sort_unstable();
+    hashes.windows(2).any(|pair| pair[0] == pair[1])
+}
+
+/// The three vertex positions of a triangle as bits, in a canonical (sorted) order.
+fn position_key(vertices: &[Vec3; 3]) -> [[u32; 3]; 3] {
+    let mut key = vertices.map(|v| v.to_array().map(f32::to_bits));
+    key.sort_unstable();
+    key
 }
 
 impl Blas {
-    /// Builds the BLAS of a mesh, leaving degenerate (zero-area) triangles out.
-    pub fn build(mesh: &Mesh, params: BvhBuildParams) -> Result<Self, AccelError> {
-        let (ids, tris): (Vec<u32>, Vec<Triangle>) = (0..mesh.triangles.len())
-            .filter(|&i| !mesh.is_degenerate(i))
-            .map(|i| {
-                let [v0, v1, v2] = mesh.triangle_vertices(i).map(Vec3A::from);
-                (i as u32, Triangle { v0, v1, v2 })
-            })
-            .unzip();
+    /// Builds the BLAS of a mesh, leaving degenerate and duplicate triangles out.
+    pub fn build(mesh: &Mesh, params: BvhBuildParams) -> Self {
+        let mut seen: HashSet<_, BuildHasherDefault<KeyHasher>> = HashSet::default();
+        let check_duplicates = may_have_duplicates(mesh);
+        let (mut degenerate, mut duplicates) = (0, 0);
+        let mut ids = Vec::with_capacity(mesh.triangles.len());
+        let mut tris = Vec::with_capacity(mesh.triangles.len());
+        for i in 0..mesh.triangles.len() {
+            let vertices = mesh.triangle_vertices(i);
+            if is_degenerate(&vertices) {
+                degenerate += 1;
+            } else if check_duplicates && !seen.insert(position_key(&vertices)) {
+                duplicates += 1;
+            } else {
+                let [v0, v1, v2] = vertices.map(Vec3A::from);
+                ids.push(i as u32);
+                tris.push(Triangle { v0, v1, v2 });
+            }
+        }
         let bvh = if tris.is_empty() {
             CwBvh::default()
         } else {
             build_cwbvh_from_tris(&tris, params, &mut Duration::default())
         };
-        checked_depth(&bvh, || format!("mesh '{}'", mesh.name))?;
         let order = bvh.primitive_indices.iter().map(|&p| p as usize);
         let triangles = order
             .clone()
             .map(|p| [tris[p].v0, tris[p].v1, tris[p].v2])
             .collect();
         let triangle_ids = order.map(|p| ids[p]).collect();
-        Ok(Self {
+        Self {
             bvh,
             triangles,
             triangle_ids,
-        })
+            degenerate,
+            duplicates,
+        }
     }
 
     /// Closest hit in instance space, improving `best` (which carries the current `t_max`).
-    fn closest_hit(&self, ray: &PreparedRay, instance: u32, best: &mut Option<Hit>) {
-        if self.bvh.nodes.is_empty() {
-            return;
-        }
+    fn closest_hit(
+        &self,
+        ray: &PreparedRay,
+        instance: u32,
+        best: &mut Option<Hit>,
+        stack: &mut TraversalStack,
+    ) {
         let mut box_ray = ray.ray;
-        box_ray.tmax = best.map_or(f32::INFINITY, |h| h.t);
-        let mut state = self.bvh.new_traversal(box_ray.direction);
-        let mut node;
-        traverse!(
-            self.bvh,
-            node,
-            state,
-            intersect_node(node, &box_ray, state.oct_inv4),
-            {
-                let slot = state.primitive_id as usize;
-                if let Some((t, barycentrics)) = ray.intersect(&self.triangles[slot], box_ray.tmax)
-                {
-                    let hit = Hit {
-                        instance,
-                        primitive: self.triangle_ids[slot],
-                        t,
-                        barycentrics,
-                    };
-                    if best.is_none_or(|b| hit.is_before(&b)) {
-                        *best = Some(hit);
-                        box_ray.tmax = t;
-                    }
+        let oct = octant_inv4(box_ray.direction);
+        let t_max = Cell::new(best.map_or(f32::INFINITY, |h| h.t));
+        traverse(
+            &self.bvh,
+            oct,
+            stack,
+            |node| {
+                box_ray.tmax = t_max.get();
+                intersect_node(node, &box_ray, oct)
+            },
+            |slot| {
+                let Some((t, barycentrics)) = ray.intersect(&self.triangles[slot], t_max.get())
+                else {
+                    return;
+                };
+                let hit = Hit {
+                    instance,
+                    primitive: self.triangle_ids[slot],
+                    t,
+                    barycentrics,
+                };
+                if best.is_none_or(|b| hit.is_before(&b)) {
+                    *best = Some(hit);
+                    t_max.set(t);
                 }
-            }
+            },
         );
     }
 
@@ -345,14 +226,14 @@ pub struct Accel {
 
 impl Accel {
     /// Builds one BLAS per mesh and the TLAS over the instances' world bounds.
-    pub fn build(scene: &Scene, params: BvhBuildParams) -> Result<Self, AccelError> {
+    pub fn build(scene: &Scene, params: BvhBuildParams) -> Self {
         use rayon::prelude::*;
         let blases = scene
             .meshes
             .par_iter()
             .map(|mesh| Blas::build(mesh, params))
-            .collect::<Result<Vec<_>, _>>()?;
-        let instances: Vec<InstanceEntry> = scene
+            .collect();
+        let instances = scene
             .instances
             .iter()
             .map(|inst| InstanceEntry {
@@ -370,12 +251,26 @@ impl Accel {
         } else {
             build_cwbvh(&bounds, params, &mut Duration::default())
         };
-        checked_depth(&tlas, || "the instances (TLAS)".to_string())?;
-        Ok(Self {
+        Self {
             blases,
             instances,
             tlas,
-        })
+        }
+    }
+
+    /// One line per mesh that had triangles left out of its BVH.
+    pub fn warnings(&self, scene: &Scene) -> Vec<String> {
+        self.blases
+            .iter()
+            .zip(&scene.meshes)
+            .filter(|(b, _)| b.degenerate + b.duplicates > 0)
+            .map(|(b, mesh)| {
+                format!(
+                    "mesh '{}': left out of the BVH: {} degenerate (zero-area) and {} duplicate triangle(s)",
+                    mesh.name, b.degenerate, b.duplicates
+                )
+            })
+            .collect()
     }
 
     /// The closest hit along a world ray with `t ≥ NEAR_MASS`, or `None`.
@@ -384,34 +279,30 @@ impl Accel {
     /// instance space by the inverse sandwich (same `t`) and that instance's BLAS is traversed.
     pub fn intersect(&self, world: &WorldRay) -> Option<Hit> {
         let mut best = None;
-        if self.tlas.nodes.is_empty() {
-            return best;
-        }
-        let prepared = PreparedRay::new(world.origin, world.direction);
-        let mut box_ray = prepared.ray;
-        let mut state = self.tlas.new_traversal(box_ray.direction);
-        let mut node;
-        traverse!(
-            self.tlas,
-            node,
-            state,
-            intersect_node(node, &box_ray, state.oct_inv4),
-            {
-                let instance = self.tlas.primitive_indices[state.primitive_id as usize];
-                self.intersect_instance(world, instance, &mut best);
-                box_ray.tmax = best.map_or(f32::INFINITY, |h: Hit| h.t);
-            }
+        let mut box_ray = PreparedRay::new(world.origin, world.direction).ray;
+        let oct = octant_inv4(box_ray.direction);
+        let (mut tlas_stack, mut blas_stack) = (TraversalStack::new(), TraversalStack::new());
+        let t_max = Cell::new(f32::INFINITY);
+        traverse(
+            &self.tlas,
+            oct,
+            &mut tlas_stack,
+            |node| {
+                box_ray.tmax = t_max.get();
+                intersect_node(node, &box_ray, oct)
+            },
+            |slot| {
+                let instance = self.tlas.primitive_indices[slot];
+                let entry = &self.instances[instance as usize];
+                let local = PreparedRay::new(
+                    entry.transform.local_from_world_point(world.origin),
+                    entry.transform.local_from_world_vector(world.direction),
+                );
+                self.blases[entry.blas].closest_hit(&local, instance, &mut best, &mut blas_stack);
+                t_max.set(best.map_or(f32::INFINITY, |h: Hit| h.t));
+            },
         );
         best
-    }
-
-    fn intersect_instance(&self, world: &WorldRay, instance: u32, best: &mut Option<Hit>) {
-        let entry = &self.instances[instance as usize];
-        let local = PreparedRay::new(
-            entry.transform.local_from_world_point(world.origin),
-            entry.transform.local_from_world_vector(world.direction),
-        );
-        self.blases[entry.blas].closest_hit(&local, instance, best);
     }
 
     /// The reference answer: every triangle of every instance, no BVH. For tests.
@@ -445,16 +336,6 @@ impl Accel {
     pub fn memory_bytes(&self) -> usize {
         self.blases.iter().map(Blas::memory_bytes).sum::<usize>()
             + self.tlas.nodes.len() * size_of::<CwBvhNode>()
-    }
-
-    /// Depth of the deepest BVH (for tests and statistics).
-    pub fn max_depth(&self) -> usize {
-        self.blases
-            .iter()
-            .map(|b| cwbvh_depth(&b.bvh))
-            .chain([cwbvh_depth(&self.tlas)])
-            .max()
-            .unwrap_or(0)
     }
 }
 

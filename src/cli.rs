@@ -243,8 +243,11 @@ pub fn run(job: &RenderJob) -> Result<()> {
     let load_ms = milliseconds(start);
 
     let start = Instant::now();
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build())?;
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
     let build_ms = milliseconds(start);
+    for warning in accel.warnings(&scene) {
+        eprintln!("warning: {warning}");
+    }
 
     let progress = if job.quiet {
         ProgressBar::hidden()

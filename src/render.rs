@@ -106,7 +106,7 @@ mod tests {
             "rolled_camera.toml",
         ] {
             let scene = scene(name);
-            let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+            let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
             let film = render(&scene, &accel, &ProgressBar::hidden());
             let camera = &scene.camera;
             let mut checked = 0;

@@ -121,7 +121,7 @@ fn rng() -> TestRng {
 }
 
 fn assert_bvh_equals_brute_force(scene: &Scene, rays: &[WorldRay]) {
-    let reference = Accel::build(scene, BvhBuildParams::fastest_build()).unwrap();
+    let reference = Accel::build(scene, BvhBuildParams::fastest_build());
     let expected: Vec<Option<Hit>> = rays
         .iter()
         .map(|r| reference.intersect_brute_force(r))
@@ -133,7 +133,7 @@ fn assert_bvh_equals_brute_force(scene: &Scene, rays: &[WorldRay]) {
         rays.len()
     );
     for (name, params) in PRESETS {
-        let accel = Accel::build(scene, params).unwrap();
+        let accel = Accel::build(scene, params);
         for (ray, want) in rays.iter().zip(&expected) {
             assert_eq!(accel.intersect(ray), *want, "preset {name}, ray {ray:?}");
         }
@@ -164,7 +164,7 @@ fn every_instance_of_a_tlas_leaf_is_found() {
         })
         .collect();
     let scene = scene_of(meshes, instances);
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
     for i in 0..16u32 {
         let ray = WorldRay {
             origin: DVec3::new(f64::from(i) * 3.0, 0.0, 10.0),
@@ -195,7 +195,7 @@ fn hit_reports_t_barycentrics_and_obj_order() {
         color: None,
     };
     let scene = scene_of(vec![tri], vec![instance]);
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
     let hit = accel
         .intersect(&WorldRay {
             origin: DVec3::new(-0.5, -0.5, 0.0),
@@ -231,7 +231,7 @@ fn rays_through_shared_vertices_and_edges_never_leak() {
         color: None,
     }];
     let scene = scene_of(vec![sphere], instances);
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
     let eyes = [
         DVec3::new(0.2, 0.1, -0.1),
         DVec3::new(3.0, 4.0, 5.0),
@@ -271,7 +271,7 @@ fn camera_inside_closed_mesh_covers_every_pixel() {
             color: None,
         }],
     );
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
     let camera = Camera::new(
         DVec3::new(0.1, 0.2, 0.3),
         Quaternion::IDENTITY,
@@ -294,7 +294,7 @@ fn camera_inside_closed_mesh_covers_every_pixel() {
 #[test]
 fn empty_scene_misses_everything() {
     let scene = scene_of(vec![], vec![]);
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
     assert_eq!(
         accel.intersect(&WorldRay {
             origin: DVec3::ZERO,
@@ -302,7 +302,85 @@ fn empty_scene_misses_everything() {
         }),
         None
     );
-    assert_eq!(accel.max_depth(), 0);
+}
+
+/// Thousands of overlapping, nearly identical triangles build a BVH deeper than obvhs's fixed
+/// 32-entry traversal stack (and than our inline stack): traversal must still equal brute force.
+/// Exact duplicates are left out and counted.
+#[test]
+fn deep_bvh_of_overlapping_triangles_is_traversed_fully() {
+    let mut rng = rng();
+    let mut positions = Vec::new();
+    for _ in 0..80_000 {
+        let mut jitter = || {
+            Vec3::new(
+                rng.random_range(-2e-7..2e-7),
+                rng.random_range(-2e-7..2e-7),
+                rng.random_range(-2e-7..2e-7),
+            )
+        };
+        positions.extend([
+            Vec3::ZERO + jitter(),
+            Vec3::X + jitter(),
+            Vec3::Y + jitter(),
+        ]);
+    }
+    let mut triangles: Vec<[u32; 3]> = (0..80_000u32)
+        .map(|i| [3 * i, 3 * i + 1, 3 * i + 2])
+        .collect();
+    triangles.extend((0..500).map(|_| [0, 1, 2]));
+    let overlapping = mesh("overlapping", (positions, triangles));
+    let scene = scene_of(
+        vec![overlapping],
+        vec![Instance {
+            mesh: 0,
+            transform: InstanceTransform::default(),
+            color: None,
+        }],
+    );
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    let depth = cwbvh_depth(&accel.blases[0].bvh);
+    assert!(
+        depth > 48,
+        "the test needs a BVH deeper than the inline stack, got {depth}"
+    );
+    assert_eq!(
+        (accel.blases[0].degenerate, accel.blases[0].duplicates),
+        (0, 500)
+    );
+    let rays: Vec<WorldRay> = (0..200)
+        .map(|k| WorldRay {
+            origin: DVec3::new(0.3 + f64::from(k) * 1e-3, 0.3, 2.0),
+            direction: DVec3::new(
+                rng.random_range(-0.05..0.05),
+                rng.random_range(-0.05..0.05),
+                -1.0,
+            ),
+        })
+        .collect();
+    for ray in &rays {
+        assert_eq!(accel.intersect(ray), accel.intersect_brute_force(ray));
+    }
+}
+
+/// Depth (in levels) of a CwBvh, counting the root as 1.
+fn cwbvh_depth(bvh: &CwBvh) -> usize {
+    let mut deepest = 0;
+    let mut stack = if bvh.nodes.is_empty() {
+        vec![]
+    } else {
+        vec![(0usize, 1usize)]
+    };
+    while let Some((index, depth)) = stack.pop() {
+        deepest = deepest.max(depth);
+        let node = &bvh.nodes[index];
+        stack.extend(
+            (0..8)
+                .filter(|&child| node.imask & (1 << child) != 0)
+                .map(|child| (node.child_node_index(child) as usize, depth + 1)),
+        );
+    }
+    deepest
 }
 
 #[test]
@@ -316,7 +394,7 @@ fn axis_parallel_rays_hit_boxes_they_start_inside() {
             color: None,
         }],
     );
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build()).unwrap();
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
     for direction in [
         DVec3::X,
         DVec3::NEG_X,

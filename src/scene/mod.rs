@@ -94,20 +94,6 @@ impl Mesh {
         self.triangles[i].map(|v| self.positions[v as usize])
     }
 
-    /// True when triangle `i` has zero area (coincident or collinear vertices), in exact arithmetic
-    /// on its `f32` coordinates (`f64` holds their differences' products exactly enough to decide).
-    pub fn is_degenerate(&self, i: usize) -> bool {
-        let [a, b, c] = self.triangle_vertices(i).map(|v| v.as_dvec3());
-        (b - a).cross(c - a) == DVec3::ZERO
-    }
-
-    /// Number of degenerate triangles.
-    pub fn degenerate_count(&self) -> usize {
-        (0..self.triangles.len())
-            .filter(|&i| self.is_degenerate(i))
-            .count()
-    }
-
     /// Local bounding box of the referenced vertices, `(min, max)`.
     pub fn bounds(&self) -> (DVec3, DVec3) {
         self.triangles.iter().flatten().fold(
@@ -189,7 +175,7 @@ impl Scene {
             .map_or("mesh".into(), |s| s.to_string_lossy().into_owned());
         let mut warnings = Vec::new();
         let mesh = obj::load(path, &name, &mut warnings)?;
-        obj::check_mesh(&mesh, path, &name, &mut warnings)?;
+        obj::check_mesh(&mesh, path, &name)?;
         let instances = vec![Instance {
             mesh: 0,
             transform: InstanceTransform::default(),

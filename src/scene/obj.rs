@@ -82,14 +82,8 @@ pub fn load(path: &Path, name: &str, warnings: &mut Vec<String>) -> Result<Mesh,
     })
 }
 
-/// Validates a loaded mesh: not empty, finite coordinates within range, indices in range. Degenerate
-/// triangles are counted once into `warnings` (they are kept out of the BVH).
-pub fn check_mesh(
-    mesh: &Mesh,
-    path: &Path,
-    name: &str,
-    warnings: &mut Vec<String>,
-) -> Result<(), SceneError> {
+/// Validates a loaded mesh: not empty, finite coordinates within range, indices in range.
+pub fn check_mesh(mesh: &Mesh, path: &Path, name: &str) -> Result<(), SceneError> {
     if mesh.triangles.is_empty() {
         return Err(SceneError::new(
             path,
@@ -122,14 +116,6 @@ pub fn check_mesh(
             path,
             format!("triangle {t}"),
             "refers to a vertex that does not exist",
-        ));
-    }
-    let degenerate = mesh.degenerate_count();
-    if degenerate > 0 {
-        warnings.push(format!(
-            "{}: mesh '{name}': {degenerate} degenerate (zero-area) triangle{} skipped",
-            path.display(),
-            if degenerate == 1 { "" } else { "s" }
         ));
     }
     Ok(())

@@ -420,7 +420,7 @@ fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>
                     ));
                 }
                 let mesh = obj::load(&full, &spec.name, &mut cx.warnings)?;
-                obj::check_mesh(&mesh, &full, &spec.name, &mut cx.warnings)?;
+                obj::check_mesh(&mesh, &full, &spec.name)?;
                 mesh
             }
             (None, Some(kind)) => builtin_mesh(cx, &prefix, spec, kind)?,
