@@ -185,22 +185,32 @@ impl Blas {
                 intersect_node(node, &box_ray, oct)
             },
             |slot| {
-                let Some((t, barycentrics)) = ray.intersect(&self.triangles[slot], t_max.get())
-                else {
-                    return;
-                };
-                let hit = Hit {
-                    instance,
-                    primitive: self.triangle_ids[slot],
-                    t,
-                    barycentrics,
-                };
-                if best.is_none_or(|b| hit.is_before(&b)) {
+                let hit = self.hit(ray, &self.triangles[slot], slot, instance, t_max.get());
+                if let Some(hit) = hit.filter(|h| best.is_none_or(|b| h.is_before(&b))) {
                     *best = Some(hit);
-                    t_max.set(t);
+                    t_max.set(hit.t);
                 }
             },
         );
+    }
+
+    /// The watertight test of the triangle in primitive `slot`, as a hit of `instance`.
+    #[inline(always)]
+    fn hit(
+        &self,
+        ray: &PreparedRay,
+        triangle: &[Vec3A; 3],
+        slot: usize,
+        instance: u32,
+        t_max: f32,
+    ) -> Option<Hit> {
+        let (t, barycentrics) = ray.intersect(triangle, t_max)?;
+        Some(Hit {
+            instance,
+            primitive: self.triangle_ids[slot],
+            t,
+            barycentrics,
+        })
     }
 
     /// Bytes used by the BVH nodes, primitive indices and triangle data.
@@ -215,6 +225,16 @@ impl Blas {
 struct InstanceEntry {
     blas: usize,
     transform: InstanceTransform,
+}
+
+impl InstanceEntry {
+    /// The world ray carried into instance space by the inverse sandwich (MATH.md, Instances).
+    fn local_ray(&self, world: &WorldRay) -> PreparedRay {
+        PreparedRay::new(
+            self.transform.local_from_world_point(world.origin),
+            self.transform.local_from_world_vector(world.direction),
+        )
+    }
 }
 
 /// The whole scene's two-level acceleration structure.
@@ -294,11 +314,12 @@ impl Accel {
             |slot| {
                 let instance = self.tlas.primitive_indices[slot];
                 let entry = &self.instances[instance as usize];
-                let local = PreparedRay::new(
-                    entry.transform.local_from_world_point(world.origin),
-                    entry.transform.local_from_world_vector(world.direction),
+                self.blases[entry.blas].closest_hit(
+                    &entry.local_ray(world),
+                    instance,
+                    &mut best,
+                    &mut blas_stack,
                 );
-                self.blases[entry.blas].closest_hit(&local, instance, &mut best, &mut blas_stack);
                 t_max.set(best.map_or(f32::INFINITY, |h: Hit| h.t));
             },
         );
@@ -309,20 +330,11 @@ impl Accel {
     pub fn intersect_brute_force(&self, world: &WorldRay) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         for (index, entry) in self.instances.iter().enumerate() {
-            let local = PreparedRay::new(
-                entry.transform.local_from_world_point(world.origin),
-                entry.transform.local_from_world_vector(world.direction),
-            );
+            let local = entry.local_ray(world);
             let blas = &self.blases[entry.blas];
             for (slot, tri) in blas.triangles.iter().enumerate() {
                 let t_max = best.map_or(f32::INFINITY, |h| h.t);
-                if let Some((t, barycentrics)) = local.intersect(tri, t_max) {
-                    let hit = Hit {
-                        instance: index as u32,
-                        primitive: blas.triangle_ids[slot],
-                        t,
-                        barycentrics,
-                    };
+                if let Some(hit) = blas.hit(&local, tri, slot, index as u32, t_max) {
                     if best.is_none_or(|b| hit.is_before(&b)) {
                         best = Some(hit);
                     }
