@@ -37,8 +37,12 @@ pub struct Hit {
     pub instance: u32,
     /// Index of the triangle in its mesh's (OBJ) triangle order.
     pub primitive: u32,
-    /// Ray parameter along the (unnormalised) world direction; for a primary ray, the mass.
+    /// Ray parameter along the (unnormalised) world direction from the watertight test, which
+    /// orders hits.
     pub t: f32,
+    /// The same ray parameter recomputed in `f64` on the hit triangle's plane; for a primary ray,
+    /// the mass, which gives the depth `d = mass/sinθ`.
+    pub mass: f64,
     /// Barycentric weights of the triangle's second and third vertices.
     pub barycentrics: Vec2,
 }
@@ -209,6 +213,7 @@ impl Blas {
             instance,
             primitive: self.triangle_ids[slot],
             t,
+            mass: ray.precise_t(triangle),
             barycentrics,
         })
     }

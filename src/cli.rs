@@ -1,7 +1,13 @@
-//! The command line: flags are parsed by clap, validated once into a [`RenderJob`], then run.
-//! Exit codes: 0 success, 2 bad usage, 1 any other failure.
+//! The command line: flags are parsed by clap and validated (outputs, sizes) before any work
+//! starts, then the command runs. Exit codes: 0 success, 2 bad usage, 3 depth-check disagreement,
+//! 1 any other failure.
 
 use crate::accel::Accel;
+use crate::depth_check::{
+    compare, write_diff_exr, write_heatmap, Comparison, DEFAULT_COVERAGE_TOL, DEFAULT_REL_TOL,
+};
+use crate::film::Film;
+use crate::raster::rasterize;
 use crate::render::render;
 use crate::scene::{Scene, MAX_IMAGE_SIDE};
 use anyhow::{Context, Result};
@@ -34,16 +40,57 @@ enum Command {
     /// With no arguments, renders the built-in default scene to out/render.exr and
     /// out/render.png.
     #[command(after_long_help = CONVENTIONS)]
-    Render(RenderArgs),
+    Render(OutputArgs),
+
+    /// Rasterize a scene with the forward perspective sandwich into the same EXR layout.
+    ///
+    /// Vertices become mass-points q(N,−θ/2)(P−E)q(N,−θ/2); triangles are clipped at mass 1e-4
+    /// (the ray tracer's near plane), pixel centres follow the top-left fill rule, the smaller
+    /// mass wins, and Z = m/sinθ. With no arguments: the default scene to out/raster.exr and
+    /// out/raster.png. In --stats, build_ms is 0 (no BVH) and trace_ms equals raster_ms.
+    #[command(after_long_help = CONVENTIONS)]
+    Raster(OutputArgs),
+
+    /// Render a scene with both paths and compare their depths pixel by pixel.
+    ///
+    /// Reports the pixels covered by both, by the ray tracer only and by the rasterizer only, the
+    /// largest and mean absolute and relative depth errors over pixels both cover, and the worst
+    /// pixel. Exits 0 when the paths agree within the tolerances, 3 when they do not.
+    #[command(after_long_help = CONVENTIONS)]
+    DepthCheck(CheckArgs),
 }
 
+/// What every command reads: the scene and how to run.
 #[derive(Debug, clap::Args)]
-struct RenderArgs {
-    /// Scene to render: a TOML scene file, or a bare .obj (framed by an automatic camera).
+struct SceneArgs {
+    /// Scene: a TOML scene file, or a bare .obj (framed by an automatic camera).
     /// Omitted: the built-in default scene.
     scene: Option<PathBuf>,
 
-    /// Output OpenEXR file [default: out/render.exr, which also writes out/render.png].
+    /// Image width in pixels, overriding the scene's [image] width (1..=32768).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_IMAGE_SIDE)))]
+    width: Option<u32>,
+
+    /// Image height in pixels, overriding the scene's [image] height (1..=32768).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_IMAGE_SIDE)))]
+    height: Option<u32>,
+
+    /// Worker threads [default: one per core]. The output is identical at any count.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    threads: Option<u16>,
+
+    /// No progress bar and no summary line (warnings and errors are still printed).
+    #[arg(short, long)]
+    quiet: bool,
+}
+
+#[derive(Debug, clap::Args)]
+struct OutputArgs {
+    #[command(flatten)]
+    input: SceneArgs,
+
+    /// Output OpenEXR file [default: out/render.exr (raster: out/raster.exr), which also writes
+    /// the matching .png].
     #[arg(short, long, value_name = "OUT.exr")]
     output: Option<PathBuf>,
 
@@ -55,26 +102,46 @@ struct RenderArgs {
     #[arg(long, value_name = "FILE.png")]
     depth_png: Option<PathBuf>,
 
-    /// Image width in pixels, overriding the scene's [image] width (1..=32768).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_IMAGE_SIDE)))]
-    width: Option<u32>,
-
-    /// Image height in pixels, overriding the scene's [image] height (1..=32768).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_IMAGE_SIDE)))]
-    height: Option<u32>,
-
-    /// Worker threads [default: one per core]. The image is identical at any count.
-    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
-    threads: Option<u16>,
-
-    /// No progress bar and no summary line (warnings and errors are still printed).
-    #[arg(short, long)]
-    quiet: bool,
-
     /// Write statistics as JSON: triangles, instances, width, height, build_ms, trace_ms,
-    /// mrays_per_s (and load_ms, write_ms, mesh_triangles, covered_pixels, bvh_bytes).
+    /// mrays_per_s (and load_ms, write_ms, mesh_triangles, covered_pixels, bvh_bytes; raster_ms
+    /// for raster).
     #[arg(long, value_name = "FILE.json")]
     stats: Option<PathBuf>,
+}
+
+#[derive(Debug, clap::Args)]
+struct CheckArgs {
+    #[command(flatten)]
+    input: SceneArgs,
+
+    /// Largest relative depth error |Z_ray − Z_raster| / max(Z_ray, Z_raster) accepted.
+    #[arg(long, default_value_t = DEFAULT_REL_TOL, value_name = "X", value_parser = non_negative)]
+    rel_tol: f64,
+
+    /// Largest fraction of the image that may be covered by only one of the paths.
+    #[arg(long, default_value_t = DEFAULT_COVERAGE_TOL, value_name = "X", value_parser = non_negative)]
+    coverage_tol: f64,
+
+    /// Write both depths and their difference as EXR (ray.Z, raster.Z, ray.A, raster.A, diff.Z,
+    /// rel).
+    #[arg(long, value_name = "DIFF.exr")]
+    diff: Option<PathBuf>,
+
+    /// Write a PNG showing where the paths differ (grey: agree; yellow→red: error growing to the
+    /// tolerance; magenta: beyond it; cyan: ray only; green: raster only).
+    #[arg(long, value_name = "P.png")]
+    heatmap: Option<PathBuf>,
+
+    /// Write the report as JSON.
+    #[arg(long, value_name = "F.json")]
+    json: Option<PathBuf>,
+}
+
+fn non_negative(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(x) if x >= 0.0 && x.is_finite() => Ok(x),
+        _ => Err(format!("'{text}' is not a finite number ≥ 0")),
+    }
 }
 
 /// A usage error found while validating flags (exit code 2).
@@ -82,17 +149,18 @@ struct RenderArgs {
 #[error("{0}")]
 struct UsageError(String);
 
-/// A render, with every flag validated and every default resolved.
-#[derive(Debug)]
-pub struct RenderJob {
-    scene: Option<PathBuf>,
-    output: PathBuf,
-    png: Option<PathBuf>,
-    depth_png: Option<PathBuf>,
-    size: Option<(Option<u32>, Option<u32>)>,
-    threads: Option<u16>,
-    quiet: bool,
-    stats: Option<PathBuf>,
+/// The paths disagree (exit code 3).
+#[derive(Debug, thiserror::Error)]
+#[error("the ray tracer and the rasterizer disagree beyond the tolerances")]
+struct Disagreement;
+
+/// Which path makes the image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Method {
+    /// The inverse sandwich: primary rays through the BVH.
+    RayTrace,
+    /// The forward sandwich: projected, clipped, scanned triangles.
+    Rasterize,
 }
 
 /// Runs the command line and returns the process exit code.
@@ -105,7 +173,9 @@ pub fn main() -> i32 {
         }
     };
     let result = match cli.command {
-        Command::Render(args) => resolve(args).and_then(|job| run(&job)),
+        Command::Render(args) => run_image(&args, Method::RayTrace),
+        Command::Raster(args) => run_image(&args, Method::Rasterize),
+        Command::DepthCheck(args) => run_check(&args),
     };
     match result {
         Ok(()) => 0,
@@ -113,6 +183,8 @@ pub fn main() -> i32 {
             eprintln!("error: {e:#}");
             if e.downcast_ref::<UsageError>().is_some() {
                 2
+            } else if e.downcast_ref::<Disagreement>().is_some() {
+                3
             } else {
                 1
             }
@@ -124,43 +196,7 @@ fn usage(message: String) -> anyhow::Error {
     UsageError(message).into()
 }
 
-/// Validates flags into a job: output defaults, and outputs that would overwrite the input or
-/// land in a missing directory are refused before any work starts.
-fn resolve(args: RenderArgs) -> Result<RenderJob> {
-    let default_output = args.output.is_none();
-    let output = args
-        .output
-        .unwrap_or_else(|| PathBuf::from("out/render.exr"));
-    let png = match (&args.png, default_output) {
-        (None, true) => Some(PathBuf::from("out/render.png")),
-        _ => args.png,
-    };
-    if default_output {
-        std::fs::create_dir_all("out")
-            .context("cannot create the default output directory out/")?;
-    }
-    let outputs = [
-        Some(&output),
-        png.as_ref(),
-        args.depth_png.as_ref(),
-        args.stats.as_ref(),
-    ];
-    for out in outputs.into_iter().flatten() {
-        check_output_path(out, args.scene.as_deref())?;
-    }
-    let size = (args.width.is_some() || args.height.is_some()).then_some((args.width, args.height));
-    Ok(RenderJob {
-        scene: args.scene,
-        output,
-        png,
-        depth_png: args.depth_png,
-        size,
-        threads: args.threads,
-        quiet: args.quiet,
-        stats: args.stats,
-    })
-}
-
+/// Refuses an output that would land in a missing directory, on a directory, or on the input.
 fn check_output_path(out: &Path, scene: Option<&Path>) -> Result<()> {
     let dir = match out.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
@@ -194,7 +230,139 @@ fn check_output_path(out: &Path, scene: Option<&Path>) -> Result<()> {
     Ok(())
 }
 
-/// Statistics of one render, written by `--stats`.
+fn check_output_paths<'a>(
+    outputs: impl IntoIterator<Item = Option<&'a PathBuf>>,
+    scene: Option<&Path>,
+) -> Result<()> {
+    outputs
+        .into_iter()
+        .flatten()
+        .try_for_each(|out| check_output_path(out, scene))
+}
+
+/// The files an image command writes, with defaults resolved.
+struct Outputs {
+    exr: PathBuf,
+    png: Option<PathBuf>,
+}
+
+/// `-o` omitted: `out/NAME.exr` and `out/NAME.png` (creating `out/`).
+fn resolve_outputs(args: &OutputArgs, default_name: &str) -> Result<Outputs> {
+    let outputs = match &args.output {
+        Some(exr) => Outputs {
+            exr: exr.clone(),
+            png: args.png.clone(),
+        },
+        None => {
+            std::fs::create_dir_all("out")
+                .context("cannot create the default output directory out/")?;
+            Outputs {
+                exr: PathBuf::from(format!("out/{default_name}.exr")),
+                png: Some(
+                    args.png
+                        .clone()
+                        .unwrap_or_else(|| format!("out/{default_name}.png").into()),
+                ),
+            }
+        }
+    };
+    check_output_paths(
+        [
+            Some(&outputs.exr),
+            outputs.png.as_ref(),
+            args.depth_png.as_ref(),
+            args.stats.as_ref(),
+        ],
+        args.input.scene.as_deref(),
+    )?;
+    Ok(outputs)
+}
+
+fn milliseconds(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}
+
+/// Loads the scene (or the default one), prints its warnings, applies the size flags and the
+/// thread count. Returns the scene and the load time in ms.
+fn load(input: &SceneArgs) -> Result<(Scene, f64)> {
+    if let Some(n) = input.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(usize::from(n))
+            .build_global()
+            .context("cannot set up the worker threads")?;
+    }
+    let start = Instant::now();
+    let mut scene = match &input.scene {
+        Some(path) => Scene::load(path)?,
+        None => Scene::default_scene()?,
+    };
+    for warning in &scene.warnings {
+        eprintln!("warning: {warning}");
+    }
+    if input.width.is_some() || input.height.is_some() {
+        let w = input.width.unwrap_or(scene.camera.width);
+        let h = input.height.unwrap_or(scene.camera.height);
+        crate::scene::check_image_size(w, h)
+            .map_err(|(_, m)| usage(format!("--width/--height: {m}")))?;
+        scene.set_resolution(w, h);
+    }
+    Ok((scene, milliseconds(start)))
+}
+
+/// An image made by one method, with its timings.
+struct Image {
+    film: Film,
+    build_ms: f64,
+    trace_ms: f64,
+    bvh_bytes: usize,
+}
+
+fn progress_bar(quiet: bool, what: &str) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let template = format!("{what} {{bar:40}} {{percent:>3}}% {{elapsed_precise}} (eta {{eta}})");
+    ProgressBar::new(0).with_style(
+        ProgressStyle::with_template(&template).unwrap_or_else(|_| ProgressStyle::default_bar()),
+    )
+}
+
+fn make_image(scene: &Scene, method: Method, quiet: bool) -> Image {
+    match method {
+        Method::RayTrace => {
+            let start = Instant::now();
+            let accel = Accel::build(scene, BvhBuildParams::very_fast_build());
+            let build_ms = milliseconds(start);
+            for warning in accel.warnings(scene) {
+                eprintln!("warning: {warning}");
+            }
+            let progress = progress_bar(quiet, "tracing");
+            let start = Instant::now();
+            let film = render(scene, &accel, &progress);
+            progress.finish_and_clear();
+            Image {
+                film,
+                build_ms,
+                trace_ms: milliseconds(start),
+                bvh_bytes: accel.memory_bytes(),
+            }
+        }
+        Method::Rasterize => {
+            let progress = progress_bar(quiet, "rasterizing");
+            let start = Instant::now();
+            let film = rasterize(scene, &progress);
+            progress.finish_and_clear();
+            Image {
+                film,
+                build_ms: 0.0,
+                trace_ms: milliseconds(start),
+                bvh_bytes: 0,
+            }
+        }
+    }
+}
+
+/// Statistics of one image, written by `--stats`.
 #[derive(Debug, serde::Serialize)]
 struct Stats {
     triangles: usize,
@@ -205,76 +373,37 @@ struct Stats {
     load_ms: f64,
     build_ms: f64,
     trace_ms: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    raster_ms: Option<f64>,
     write_ms: f64,
     mrays_per_s: f64,
     covered_pixels: usize,
     bvh_bytes: usize,
 }
 
-fn milliseconds(since: Instant) -> f64 {
-    since.elapsed().as_secs_f64() * 1e3
-}
-
-/// Runs a render job: load, build, trace, write.
-pub fn run(job: &RenderJob) -> Result<()> {
-    if let Some(n) = job.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(usize::from(n))
-            .build_global()
-            .context("cannot set up the worker threads")?;
-    }
-    let start = Instant::now();
-    let mut scene = match &job.scene {
-        Some(path) => Scene::load(path)?,
-        None => Scene::default_scene()?,
-    };
-    for warning in &scene.warnings {
-        eprintln!("warning: {warning}");
-    }
-    if let Some((w, h)) = job.size {
-        let (w, h) = (
-            w.unwrap_or(scene.camera.width),
-            h.unwrap_or(scene.camera.height),
-        );
-        crate::scene::check_image_size(w, h)
-            .map_err(|(_, m)| usage(format!("--width/--height: {m}")))?;
-        scene.set_resolution(w, h);
-    }
-    let load_ms = milliseconds(start);
-
-    let start = Instant::now();
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
-    let build_ms = milliseconds(start);
-    for warning in accel.warnings(&scene) {
-        eprintln!("warning: {warning}");
-    }
-
-    let progress = if job.quiet {
-        ProgressBar::hidden()
+/// `render` and `raster`: load, make the image, write it, report.
+fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
+    let default_name = if method == Method::RayTrace {
+        "render"
     } else {
-        ProgressBar::new(0).with_style(
-            ProgressStyle::with_template(
-                "tracing {bar:40} {percent:>3}% {elapsed_precise} (eta {eta})",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        )
+        "raster"
     };
-    let start = Instant::now();
-    let film = render(&scene, &accel, &progress);
-    let trace_ms = milliseconds(start);
-    progress.finish_and_clear();
+    let outputs = resolve_outputs(args, default_name)?;
+    let (scene, load_ms) = load(&args.input)?;
+    let image = make_image(&scene, method, args.input.quiet);
+    let film = &image.film;
 
     let start = Instant::now();
-    film.write_exr(&job.output)?;
-    if let Some(png) = &job.png {
+    film.write_exr(&outputs.exr)?;
+    if let Some(png) = &outputs.png {
         film.write_png(png)?;
     }
-    if let Some(depth_png) = &job.depth_png {
+    if let Some(depth_png) = &args.depth_png {
         film.write_depth_png(depth_png)?;
     }
     let write_ms = milliseconds(start);
 
-    let rays = f64::from(film.width) * f64::from(film.height);
+    let pixels = f64::from(film.width) * f64::from(film.height);
     let stats = Stats {
         triangles: scene.instanced_triangle_count(),
         mesh_triangles: scene.meshes.iter().map(|m| m.triangles.len()).sum(),
@@ -282,36 +411,102 @@ pub fn run(job: &RenderJob) -> Result<()> {
         width: film.width,
         height: film.height,
         load_ms,
-        build_ms,
-        trace_ms,
+        build_ms: image.build_ms,
+        trace_ms: image.trace_ms,
+        raster_ms: (method == Method::Rasterize).then_some(image.trace_ms),
         write_ms,
-        mrays_per_s: rays / (trace_ms * 1e3).max(1e-9),
+        mrays_per_s: pixels / (image.trace_ms * 1e3).max(1e-9),
         covered_pixels: film.covered_pixels(),
-        bvh_bytes: accel.memory_bytes(),
+        bvh_bytes: image.bvh_bytes,
     };
-    if !job.quiet {
+    if !args.input.quiet {
+        let work = match method {
+            Method::RayTrace => format!(
+                "BVH build {:.0} ms, trace {:.0} ms ({:.2} Mrays/s)",
+                stats.build_ms, stats.trace_ms, stats.mrays_per_s
+            ),
+            Method::Rasterize => format!(
+                "raster {:.0} ms ({:.2} Mtris/s)",
+                stats.trace_ms,
+                stats.triangles as f64 / (stats.trace_ms * 1e3).max(1e-9)
+            ),
+        };
         eprintln!(
-            "rendered {}×{}: {} triangles in {} instances; load {:.0} ms, BVH build {:.0} ms, trace {:.0} ms ({:.2} Mrays/s), write {:.0} ms -> {}",
+            "{} {}×{}: {} triangles in {} instances; load {:.0} ms, {work}, write {:.0} ms -> {}",
+            if method == Method::RayTrace {
+                "rendered"
+            } else {
+                "rasterized"
+            },
             stats.width,
             stats.height,
             stats.triangles,
             stats.instances,
             stats.load_ms,
-            stats.build_ms,
-            stats.trace_ms,
-            stats.mrays_per_s,
             stats.write_ms,
-            job.output.display()
+            outputs.exr.display()
         );
     }
-    if let Some(path) = &job.stats {
-        let json = serde_json::to_string_pretty(&stats)?;
-        crate::film::write_atomically(path, |tmp| Ok(std::fs::write(tmp, json + "\n")?))?;
+    if let Some(path) = &args.stats {
+        write_json(path, &stats)?;
     }
-    if stats.covered_pixels == 0 && !scene.instances.is_empty() && !job.quiet {
+    if stats.covered_pixels == 0 && !scene.instances.is_empty() && !args.input.quiet {
         eprintln!(
             "warning: no pixel sees any geometry: is the camera looking away from the scene?"
         );
     }
     Ok(())
+}
+
+fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    let json = serde_json::to_string_pretty(value)?;
+    crate::film::write_atomically(path, |tmp| Ok(std::fs::write(tmp, json + "\n")?))
+}
+
+/// The JSON of `depth-check --json`: the comparison, the tolerances and the verdict.
+#[derive(serde::Serialize)]
+struct CheckReport<'a> {
+    #[serde(flatten)]
+    comparison: &'a Comparison,
+    rel_tol: f64,
+    coverage_tol: f64,
+    pass: bool,
+}
+
+/// `depth-check`: both paths on the same scene, compared pixel by pixel.
+fn run_check(args: &CheckArgs) -> Result<()> {
+    check_output_paths(
+        [
+            args.diff.as_ref(),
+            args.heatmap.as_ref(),
+            args.json.as_ref(),
+        ],
+        args.input.scene.as_deref(),
+    )?;
+    let (scene, _) = load(&args.input)?;
+    let ray = make_image(&scene, Method::RayTrace, args.input.quiet);
+    let raster = make_image(&scene, Method::Rasterize, args.input.quiet);
+    let comparison = compare(&ray.film, &raster.film);
+    let pass = comparison.passes(args.rel_tol, args.coverage_tol);
+    println!("{}", comparison.report(args.rel_tol, args.coverage_tol));
+    if let Some(path) = &args.diff {
+        write_diff_exr(&ray.film, &raster.film, path)?;
+    }
+    if let Some(path) = &args.heatmap {
+        write_heatmap(&ray.film, &raster.film, args.rel_tol, path)?;
+    }
+    if let Some(path) = &args.json {
+        let report = CheckReport {
+            comparison: &comparison,
+            rel_tol: args.rel_tol,
+            coverage_tol: args.coverage_tol,
+            pass,
+        };
+        write_json(path, &report)?;
+    }
+    if pass {
+        Ok(())
+    } else {
+        Err(Disagreement.into())
+    }
 }

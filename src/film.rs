@@ -37,7 +37,76 @@ impl Sample {
     };
 }
 
+/// Side of the square tiles that images are rendered in, in parallel.
+pub const TILE: u32 = 32;
+
+/// A rectangle of pixels `[x0, x1) × [y0, y1)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Tile {
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+}
+
+impl Tile {
+    /// The pixels of the tile, row by row.
+    pub fn pixels(self) -> impl Iterator<Item = (u32, u32)> {
+        (self.y0..self.y1).flat_map(move |j| (self.x0..self.x1).map(move |i| (i, j)))
+    }
+
+    /// Number of pixels.
+    pub fn len(self) -> usize {
+        ((self.x1 - self.x0) * (self.y1 - self.y0)) as usize
+    }
+}
+
+/// The tiles covering a `width × height` image, row-major.
+pub fn tiles(width: u32, height: u32) -> Vec<Tile> {
+    (0..height.div_ceil(TILE))
+        .flat_map(|ty| {
+            (0..width.div_ceil(TILE)).map(move |tx| Tile {
+                x0: tx * TILE,
+                y0: ty * TILE,
+                x1: ((tx + 1) * TILE).min(width),
+                y1: ((ty + 1) * TILE).min(height),
+            })
+        })
+        .collect()
+}
+
 impl Film {
+    /// Renders tile by tile in parallel: `render_tile` returns a tile's pixels row by row. The
+    /// result does not depend on the thread count. `progress` advances once per tile.
+    pub fn from_tiles(
+        width: u32,
+        height: u32,
+        progress: &indicatif::ProgressBar,
+        render_tile: impl Fn(Tile) -> Vec<Sample> + Sync,
+    ) -> Self {
+        use rayon::prelude::*;
+        let tiles = tiles(width, height);
+        progress.set_length(tiles.len() as u64);
+        let rendered: Vec<Vec<Sample>> = tiles
+            .par_iter()
+            .map(|&tile| {
+                let samples = render_tile(tile);
+                debug_assert_eq!(samples.len(), tile.len());
+                progress.inc(1);
+                samples
+            })
+            .collect();
+        let mut samples = vec![Sample::MISS; width as usize * height as usize];
+        for (tile, pixels) in tiles.iter().zip(&rendered) {
+            let tile_width = (tile.x1 - tile.x0) as usize;
+            for (row, chunk) in pixels.chunks(tile_width).enumerate() {
+                let start = (tile.y0 as usize + row) * width as usize + tile.x0 as usize;
+                samples[start..start + tile_width].copy_from_slice(chunk);
+            }
+        }
+        Self::from_samples(width, height, &samples)
+    }
+
     /// A film of the given size from its pixels in row-major order.
     pub fn from_samples(width: u32, height: u32, samples: &[Sample]) -> Self {
         let channel = |f: fn(&Sample) -> f32| samples.iter().map(f).collect::<Vec<f32>>();
@@ -59,30 +128,18 @@ impl Film {
 
     /// Writes `R, G, B, A, Z` as uncompressed 32-bit float OpenEXR, atomically.
     pub fn write_exr(&self, path: &Path) -> Result<()> {
-        use exr::prelude::*;
-        let channel =
-            |name: &str, data: &Vec<f32>| AnyChannel::new(name, FlatSamples::F32(data.clone()));
-        let channels = AnyChannels::sort(SmallVec::from_vec(vec![
-            channel("R", &self.r),
-            channel("G", &self.g),
-            channel("B", &self.b),
-            channel("A", &self.a),
-            channel("Z", &self.z),
-        ]));
-        let mut attributes = LayerAttributes::default();
-        attributes.software_name = Some(Text::from("quatrace"));
-        let layer = Layer::new(
-            (self.width as usize, self.height as usize),
-            attributes,
-            Encoding::UNCOMPRESSED,
-            channels,
-        );
-        write_atomically(path, |tmp| {
-            Image::from_layer(layer)
-                .write()
-                .to_file(tmp)
-                .map_err(anyhow::Error::from)
-        })
+        write_exr_channels(
+            path,
+            self.width,
+            self.height,
+            &[
+                ("R", &self.r),
+                ("G", &self.g),
+                ("B", &self.b),
+                ("A", &self.a),
+                ("Z", &self.z),
+            ],
+        )
     }
 
     /// Writes a tone-mapped sRGB preview, composited over a dark background, atomically.
@@ -97,7 +154,7 @@ impl Film {
                     .map(move |(c, bg)| srgb8(c * a + bg * (1.0 - a)))
             })
             .collect::<Vec<u8>>();
-        self.write_png_bytes(path, png::ColorType::Rgb, &pixels)
+        write_rgb_png(path, self.width, self.height, &pixels)
     }
 
     /// Writes a depth visualisation: near surfaces bright, far ones dark, misses black.
@@ -118,21 +175,67 @@ impl Film {
                 }
             })
             .collect::<Vec<u8>>();
-        self.write_png_bytes(path, png::ColorType::Grayscale, &pixels)
+        write_png(
+            path,
+            self.width,
+            self.height,
+            png::ColorType::Grayscale,
+            &pixels,
+        )
     }
+}
 
-    fn write_png_bytes(&self, path: &Path, color: png::ColorType, pixels: &[u8]) -> Result<()> {
-        write_atomically(path, |tmp| {
-            let file = fs::File::create(tmp)?;
-            let mut encoder = png::Encoder::new(BufWriter::new(file), self.width, self.height);
-            encoder.set_color(color);
-            encoder.set_depth(png::BitDepth::Eight);
-            let mut writer = encoder.write_header()?;
-            writer.write_image_data(pixels)?;
-            writer.finish()?;
-            Ok(())
-        })
-    }
+/// Writes named 32-bit float channels (each `width × height`, row-major) as one uncompressed
+/// scanline OpenEXR layer, atomically.
+pub fn write_exr_channels(
+    path: &Path,
+    width: u32,
+    height: u32,
+    channels: &[(&str, &Vec<f32>)],
+) -> Result<()> {
+    use exr::prelude::*;
+    let list = channels
+        .iter()
+        .map(|(name, data)| AnyChannel::new(*name, FlatSamples::F32((*data).clone())))
+        .collect::<Vec<_>>();
+    let mut attributes = LayerAttributes::default();
+    attributes.software_name = Some(Text::from("quatrace"));
+    let layer = Layer::new(
+        (width as usize, height as usize),
+        attributes,
+        Encoding::UNCOMPRESSED,
+        AnyChannels::sort(SmallVec::from_vec(list)),
+    );
+    write_atomically(path, |tmp| {
+        Image::from_layer(layer)
+            .write()
+            .to_file(tmp)
+            .map_err(anyhow::Error::from)
+    })
+}
+
+/// Writes 8-bit RGB pixels as PNG, atomically.
+pub fn write_rgb_png(path: &Path, width: u32, height: u32, pixels: &[u8]) -> Result<()> {
+    write_png(path, width, height, png::ColorType::Rgb, pixels)
+}
+
+fn write_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    color: png::ColorType,
+    pixels: &[u8],
+) -> Result<()> {
+    write_atomically(path, |tmp| {
+        let file = fs::File::create(tmp)?;
+        let mut encoder = png::Encoder::new(BufWriter::new(file), width, height);
+        encoder.set_color(color);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header()?;
+        writer.write_image_data(pixels)?;
+        writer.finish()?;
+        Ok(())
+    })
 }
 
 /// Linear value to an 8-bit sRGB code.

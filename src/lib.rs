@@ -8,8 +8,10 @@
 pub mod accel;
 pub mod camera;
 pub mod cli;
+pub mod depth_check;
 pub mod film;
 pub mod quat;
+pub mod raster;
 pub mod render;
 pub mod scene;
 pub mod transform;

@@ -1,81 +1,52 @@
 //! The ray tracer: primary rays from the camera's inverse sandwich, traced in parallel tiles, shaded
 //! with a headlight, with planar depth `Z = t/sinθ` (MATH.md).
 
-use crate::accel::{Accel, Hit, WorldRay};
+use crate::accel::{Accel, WorldRay};
 use crate::film::{Film, Sample};
 use crate::scene::Scene;
+use glam::DVec3;
 use indicatif::ProgressBar;
-use rayon::prelude::*;
-
-/// Side of the square tiles that are rendered in parallel.
-const TILE: u32 = 32;
 
 /// Renders the scene's camera view. Each pixel depends on nothing but its own ray, so the image is
 /// bit-identical at any thread count. `progress` advances once per tile.
 pub fn render(scene: &Scene, accel: &Accel, progress: &ProgressBar) -> Film {
     let camera = &scene.camera;
-    let (width, height) = (camera.width, camera.height);
-    let tiles: Vec<(u32, u32)> = (0..height.div_ceil(TILE))
-        .flat_map(|ty| (0..width.div_ceil(TILE)).map(move |tx| (tx * TILE, ty * TILE)))
-        .collect();
-    progress.set_length(tiles.len() as u64);
-    let rendered: Vec<Vec<Sample>> = tiles
-        .par_iter()
-        .map(|&(x0, y0)| {
-            let tile = render_tile(scene, accel, x0, y0);
-            progress.inc(1);
-            tile
-        })
-        .collect();
-    let mut samples = vec![Sample::MISS; width as usize * height as usize];
-    for (&(x0, y0), tile) in tiles.iter().zip(&rendered) {
-        let tile_width = TILE.min(width - x0) as usize;
-        for (row, chunk) in tile.chunks(tile_width).enumerate() {
-            let start = (y0 as usize + row) * width as usize + x0 as usize;
-            samples[start..start + tile_width].copy_from_slice(chunk);
-        }
-    }
-    Film::from_samples(width, height, &samples)
+    Film::from_tiles(camera.width, camera.height, progress, |tile| {
+        tile.pixels()
+            .map(|(i, j)| {
+                let ray = WorldRay {
+                    origin: camera.position,
+                    direction: camera.pixel_ray_direction(i, j),
+                };
+                accel.intersect(&ray).map_or(Sample::MISS, |hit| {
+                    shade(scene, hit.instance, hit.primitive, ray.direction, hit.mass)
+                })
+            })
+            .collect()
+    })
 }
 
-fn render_tile(scene: &Scene, accel: &Accel, x0: u32, y0: u32) -> Vec<Sample> {
-    let camera = &scene.camera;
-    let x1 = (x0 + TILE).min(camera.width);
-    let y1 = (y0 + TILE).min(camera.height);
-    (y0..y1)
-        .flat_map(|j| (x0..x1).map(move |i| (i, j)))
-        .map(|(i, j)| {
-            let ray = WorldRay {
-                origin: camera.position,
-                direction: camera.pixel_ray_direction(i, j),
-            };
-            accel
-                .intersect(&ray)
-                .map_or(Sample::MISS, |hit| shade(scene, &ray, &hit))
-        })
-        .collect()
-}
-
-/// Headlight shading: base colour × (ambient + diffuse |n·v|), two-sided; depth `d = t/sinθ`.
-fn shade(scene: &Scene, ray: &WorldRay, hit: &Hit) -> Sample {
-    let instance = &scene.instances[hit.instance as usize];
+/// Headlight shading of a surface seen along `direction`: base colour × (ambient + diffuse
+/// |n·v|), two-sided, with planar depth `d = m/sinθ` from the mass (= ray parameter) `mass`.
+/// Shared by the ray tracer and the rasterizer, so that their images agree where their hits do.
+pub fn shade(scene: &Scene, instance: u32, primitive: u32, direction: DVec3, mass: f64) -> Sample {
+    let instance = &scene.instances[instance as usize];
     let mesh = &scene.meshes[instance.mesh];
     let [a, b, c] = mesh
-        .triangle_vertices(hit.primitive as usize)
+        .triangle_vertices(primitive as usize)
         .map(|v| v.as_dvec3());
     let normal = instance
         .transform
         .world_from_local_normal((b - a).cross(c - a));
-    let facing = normal.dot(ray.direction.normalize()).abs() as f32;
+    let facing = normal.dot(direction.normalize()).abs() as f32;
     let light = 0.15 + 0.85 * facing;
     let color = instance
         .color
-        .unwrap_or_else(|| mesh.triangle_color(hit.primitive as usize));
-    let rgb = (color * light).to_array();
+        .unwrap_or_else(|| mesh.triangle_color(primitive as usize));
     Sample {
-        rgb,
+        rgb: (color * light).to_array(),
         alpha: 1.0,
-        depth: scene.camera.depth_from_mass(f64::from(hit.t)) as f32,
+        depth: scene.camera.depth_from_mass(mass) as f32,
     }
 }
 

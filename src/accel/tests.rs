@@ -202,7 +202,10 @@ fn hit_reports_t_barycentrics_and_obj_order() {
             direction: DVec3::new(0.0, 0.0, -0.5),
         })
         .unwrap();
-    assert_eq!((hit.instance, hit.primitive, hit.t), (0, 1, 4.0));
+    assert_eq!(
+        (hit.instance, hit.primitive, hit.t, hit.mass),
+        (0, 1, 4.0, 4.0)
+    );
     assert!((hit.barycentrics - Vec2::new(0.25, 0.25)).length() < 1e-6);
 }
 

@@ -19,6 +19,9 @@ pub(super) struct PreparedRay {
     shear_y: Vec3A,
     /// `Sz·e_kz`.
     scale_z: Vec3A,
+    /// The ray in double precision, for the hit distance of [`PreparedRay::precise_t`].
+    origin: DVec3,
+    direction: DVec3,
 }
 
 fn safe_reciprocal(d: f32) -> f32 {
@@ -32,9 +35,9 @@ fn axis(k: usize) -> Vec3A {
 }
 
 impl PreparedRay {
-    pub(super) fn new(origin: DVec3, direction: DVec3) -> Self {
-        let origin = origin.as_vec3a();
-        let direction = direction.as_vec3a();
+    pub(super) fn new(origin64: DVec3, direction64: DVec3) -> Self {
+        let origin = origin64.as_vec3a();
+        let direction = direction64.as_vec3a();
         let inv_direction = Vec3A::new(
             safe_reciprocal(direction.x),
             safe_reciprocal(direction.y),
@@ -60,7 +63,18 @@ impl PreparedRay {
             shear_x: axis(kx) - (direction[kx] / dz) * axis(kz),
             shear_y: axis(ky) - (direction[ky] / dz) * axis(kz),
             scale_z: (1.0 / dz) * axis(kz),
+            origin: origin64,
+            direction: direction64,
         }
+    }
+
+    /// The ray parameter of the hit on a triangle's plane, `n·(v₀ − o) / n·d`, in `f64` from the
+    /// `f64` ray: the watertight test decides *whether* and *which* triangle is hit, this gives
+    /// *where* to ~1e-15 rather than to the ~1e-7/cos(incidence) of its `f32` arithmetic.
+    pub(super) fn precise_t(&self, tri: &[Vec3A; 3]) -> f64 {
+        let [a, b, c] = tri.map(|v| v.as_dvec3());
+        let normal = (b - a).cross(c - a);
+        normal.dot(a - self.origin) / normal.dot(self.direction)
     }
 
     /// Woop–Benthin–Wald watertight intersection (JCGT 2(1), 2013, Fig. 1): the triangle is sheared

@@ -1,0 +1,375 @@
+//! The software rasterizer: the forward perspective sandwich moves every vertex to a mass-point
+//! (mass = clip-space w, Theorem 5), triangles are clipped against a near plane *in mass* before any
+//! division, covered pixel centres follow a top-left fill rule, and the smaller positive mass wins.
+//! Depth is interpolated perspective-correctly (1/m is affine on the image plane) and written as
+//! `d = m/sinθ`, the same quantity the ray tracer writes as `t/sinθ` (MATH.md).
+
+use crate::accel::NEAR_MASS;
+use crate::film::{Film, Sample, Tile, TILE};
+use crate::quat::MassPoint;
+use crate::render::shade;
+use crate::scene::Scene;
+use indicatif::ProgressBar;
+use rayon::prelude::*;
+use std::cmp::Ordering;
+
+/// The rasterizer's near plane in mass: the ray tracer ignores hits with `t < NEAR_MASS`, and
+/// `t` is the mass, so both paths cut geometry at the same place.
+const NEAR: f64 = NEAR_MASS as f64;
+
+/// A vertex on the image: raster position (pixels, y down) and `1/m`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct ScreenVertex {
+    x: f64,
+    y: f64,
+    inv_mass: f64,
+}
+
+impl ScreenVertex {
+    /// A total order on positions, so that an edge shared by two triangles is always evaluated
+    /// from the same endpoint and both see bit-identical edge values.
+    fn position_order(&self, other: &Self) -> Ordering {
+        self.x.total_cmp(&other.x).then(self.y.total_cmp(&other.y))
+    }
+}
+
+/// A triangle ready to scan: positive orientation, its pixel bounds, and what it belongs to.
+#[derive(Clone, Copy, Debug)]
+struct ScreenTriangle {
+    vertices: [ScreenVertex; 3],
+    instance: u32,
+    primitive: u32,
+    /// Inclusive pixel bounds `(i0, j0, i1, j1)` of the pixel centres it may cover.
+    bounds: (u32, u32, u32, u32),
+}
+
+/// `(b − a) × (p − a)` on the raster plane: positive when `p` is to the right of `a → b` with y down.
+fn orient(a: &ScreenVertex, b: &ScreenVertex, px: f64, py: f64) -> f64 {
+    (b.x - a.x) * (py - a.y) - (b.y - a.y) * (px - a.x)
+}
+
+/// The edge function of `a → b` at a point, always evaluated from the lesser endpoint of the pair
+/// so that the neighbour across the edge computes exactly the negated value.
+fn edge(a: &ScreenVertex, b: &ScreenVertex, px: f64, py: f64) -> f64 {
+    if a.position_order(b) == Ordering::Greater {
+        -orient(b, a, px, py)
+    } else {
+        orient(a, b, px, py)
+    }
+}
+
+/// Top-left rule for a positively oriented triangle in y-down raster space: a pixel centre exactly
+/// on an edge belongs to the triangle only if the edge is a top edge (horizontal, going right) or a
+/// left edge (going up). The neighbour sees the reversed edge, which is neither: drawn once.
+fn owns_edge(a: &ScreenVertex, b: &ScreenVertex) -> bool {
+    let (dx, dy) = (b.x - a.x, b.y - a.y);
+    dy < 0.0 || (dy == 0.0 && dx > 0.0)
+}
+
+/// A total order on mass-points, to compute a clip intersection from the same endpoint whichever
+/// triangle asks (neighbours then share the new vertex bit for bit).
+fn mass_point_order(a: &MassPoint, b: &MassPoint) -> Ordering {
+    a.mass
+        .total_cmp(&b.mass)
+        .then(a.vector.x.total_cmp(&b.vector.x))
+        .then(a.vector.y.total_cmp(&b.vector.y))
+        .then(a.vector.z.total_cmp(&b.vector.z))
+}
+
+/// The point of segment `p q` with mass exactly `NEAR` (the sandwich is linear, so mass-points
+/// interpolate linearly before any division).
+fn near_crossing(p: &MassPoint, q: &MassPoint) -> MassPoint {
+    let (p, q) = if mass_point_order(p, q) == Ordering::Greater {
+        (q, p)
+    } else {
+        (p, q)
+    };
+    let s = (NEAR - p.mass) / (q.mass - p.mass);
+    MassPoint::new(NEAR, p.vector + (q.vector - p.vector) * s)
+}
+
+/// Sutherland–Hodgman against the plane `m = NEAR` in mass: the part of the triangle with
+/// `m ≥ NEAR`, as a polygon of up to four mass-points (none when it lies wholly in front of the
+/// near plane, i.e. at or behind the eye).
+fn clip_to_near(triangle: [MassPoint; 3]) -> Vec<MassPoint> {
+    let mut polygon = Vec::with_capacity(4);
+    for k in 0..3 {
+        let (p, q) = (&triangle[k], &triangle[(k + 1) % 3]);
+        let (p_in, q_in) = (p.mass >= NEAR, q.mass >= NEAR);
+        if p_in {
+            polygon.push(*p);
+        }
+        if p_in != q_in {
+            polygon.push(near_crossing(p, q));
+        }
+    }
+    polygon
+}
+
+/// Projects a clipped polygon and splits it into positively oriented screen triangles.
+fn screen_triangles(
+    scene: &Scene,
+    polygon: &[MassPoint],
+    instance: u32,
+    primitive: u32,
+    out: &mut Vec<ScreenTriangle>,
+) {
+    let camera = &scene.camera;
+    let project = |mp: &MassPoint| {
+        camera
+            .raster_from_mass_point(*mp)
+            .map(|(x, y)| ScreenVertex {
+                x,
+                y,
+                inv_mass: 1.0 / mp.mass,
+            })
+    };
+    let Some(vertices) = polygon.iter().map(project).collect::<Option<Vec<_>>>() else {
+        return;
+    };
+    for k in 1..vertices.len().saturating_sub(1) {
+        let (a, mut b, mut c) = (vertices[0], vertices[k], vertices[k + 1]);
+        let area = orient(&a, &b, c.x, c.y);
+        if area == 0.0 || !area.is_finite() {
+            continue;
+        }
+        if area < 0.0 {
+            std::mem::swap(&mut b, &mut c);
+        }
+        if let Some(bounds) = pixel_bounds(&[a, b, c], camera.width, camera.height) {
+            out.push(ScreenTriangle {
+                vertices: [a, b, c],
+                instance,
+                primitive,
+                bounds,
+            });
+        }
+    }
+}
+
+/// The inclusive range of pixels whose centres `(i + ½, j + ½)` lie in the triangle's bounding box,
+/// clipped to the image; `None` when it is off-image.
+fn pixel_bounds(v: &[ScreenVertex; 3], width: u32, height: u32) -> Option<(u32, u32, u32, u32)> {
+    let (min_x, max_x) = (
+        v[0].x.min(v[1].x).min(v[2].x),
+        v[0].x.max(v[1].x).max(v[2].x),
+    );
+    let (min_y, max_y) = (
+        v[0].y.min(v[1].y).min(v[2].y),
+        v[0].y.max(v[1].y).max(v[2].y),
+    );
+    let first = |lo: f64| (lo - 0.5).ceil().max(0.0);
+    let last = |hi: f64, size: u32| (hi - 0.5).floor().min(f64::from(size) - 1.0);
+    let (i0, i1) = (first(min_x), last(max_x, width));
+    let (j0, j1) = (first(min_y), last(max_y, height));
+    (i0 <= i1 && j0 <= j1).then(|| (i0 as u32, j0 as u32, i1 as u32, j1 as u32))
+}
+
+/// Every instance's triangles, clipped and projected, in (instance, triangle) order.
+fn setup(scene: &Scene) -> Vec<ScreenTriangle> {
+    let camera = &scene.camera;
+    scene
+        .instances
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(|(index, instance)| {
+            let mesh = &scene.meshes[instance.mesh];
+            let projected: Vec<MassPoint> = mesh
+                .positions
+                .iter()
+                .map(|p| camera.project(instance.transform.world_from_local_point(p.as_dvec3())))
+                .collect();
+            let mut out = Vec::new();
+            for (primitive, triangle) in mesh.triangles.iter().enumerate() {
+                let corners = triangle.map(|v| projected[v as usize]);
+                if corners.iter().all(|c| c.mass < NEAR) {
+                    continue;
+                }
+                let polygon = clip_to_near(corners);
+                screen_triangles(scene, &polygon, index as u32, primitive as u32, &mut out);
+            }
+            out.into_iter()
+        })
+        .collect()
+}
+
+/// The nearest surface found so far at a pixel: mass, then (instance, primitive) to break ties
+/// the way the ray tracer does.
+#[derive(Clone, Copy, Debug)]
+struct Fragment {
+    mass: f64,
+    instance: u32,
+    primitive: u32,
+}
+
+impl Fragment {
+    fn is_before(&self, other: &Fragment) -> bool {
+        (self.mass, self.instance, self.primitive) < (other.mass, other.instance, other.primitive)
+    }
+}
+
+/// Rasterizes the scene's camera view. The result is independent of triangle and thread order:
+/// coverage follows the fill rule and each pixel keeps the least `(mass, instance, primitive)`.
+pub fn rasterize(scene: &Scene, progress: &ProgressBar) -> Film {
+    let camera = &scene.camera;
+    let triangles = setup(scene);
+    let bins = bin(&triangles, camera.width, camera.height);
+    let tiles_across = camera.width.div_ceil(TILE) as usize;
+    Film::from_tiles(camera.width, camera.height, progress, |tile| {
+        let bin = &bins[(tile.y0 / TILE) as usize * tiles_across + (tile.x0 / TILE) as usize];
+        rasterize_tile(scene, &triangles, bin, tile)
+    })
+}
+
+/// Triangle indices per tile, row-major over tiles.
+fn bin(triangles: &[ScreenTriangle], width: u32, height: u32) -> Vec<Vec<u32>> {
+    let tiles_across = width.div_ceil(TILE) as usize;
+    let mut bins = vec![Vec::new(); tiles_across * height.div_ceil(TILE) as usize];
+    for (index, t) in triangles.iter().enumerate() {
+        let (i0, j0, i1, j1) = t.bounds;
+        for ty in j0 / TILE..=j1 / TILE {
+            for tx in i0 / TILE..=i1 / TILE {
+                bins[ty as usize * tiles_across + tx as usize].push(index as u32);
+            }
+        }
+    }
+    bins
+}
+
+fn rasterize_tile(
+    scene: &Scene,
+    triangles: &[ScreenTriangle],
+    bin: &[u32],
+    tile: Tile,
+) -> Vec<Sample> {
+    let tile_width = (tile.x1 - tile.x0) as usize;
+    let mut nearest: Vec<Option<Fragment>> = vec![None; tile.len()];
+    for &index in bin {
+        let t = &triangles[index as usize];
+        let (i0, j0, i1, j1) = t.bounds;
+        let [a, b, c] = &t.vertices;
+        let owns = [owns_edge(b, c), owns_edge(c, a), owns_edge(a, b)];
+        for j in j0.max(tile.y0)..=j1.min(tile.y1 - 1) {
+            let py = f64::from(j) + 0.5;
+            for i in i0.max(tile.x0)..=i1.min(tile.x1 - 1) {
+                let px = f64::from(i) + 0.5;
+                // Edge functions opposite a, b, c: the unnormalised barycentrics of the centre.
+                let weights = [edge(b, c, px, py), edge(c, a, px, py), edge(a, b, px, py)];
+                let inside = weights
+                    .iter()
+                    .zip(owns)
+                    .all(|(&w, owned)| w > 0.0 || (w == 0.0 && owned));
+                if !inside {
+                    continue;
+                }
+                let total = weights[0] + weights[1] + weights[2];
+                let inv_mass =
+                    (weights[0] * a.inv_mass + weights[1] * b.inv_mass + weights[2] * c.inv_mass)
+                        / total;
+                let fragment = Fragment {
+                    mass: 1.0 / inv_mass,
+                    instance: t.instance,
+                    primitive: t.primitive,
+                };
+                let slot =
+                    &mut nearest[(j - tile.y0) as usize * tile_width + (i - tile.x0) as usize];
+                if slot.is_none_or(|n| fragment.is_before(&n)) {
+                    *slot = Some(fragment);
+                }
+            }
+        }
+    }
+    let camera = &scene.camera;
+    tile.pixels()
+        .zip(nearest)
+        .map(|((i, j), fragment)| {
+            fragment.map_or(Sample::MISS, |f| {
+                shade(
+                    scene,
+                    f.instance,
+                    f.primitive,
+                    camera.pixel_ray_direction(i, j),
+                    f.mass,
+                )
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DVec3;
+
+    fn sv(x: f64, y: f64) -> ScreenVertex {
+        ScreenVertex {
+            x,
+            y,
+            inv_mass: 1.0,
+        }
+    }
+
+    /// Two triangles sharing a diagonal cover every pixel centre of a square exactly once, even
+    /// where centres lie exactly on the shared edge and on the outer edges.
+    #[test]
+    fn shared_edges_are_drawn_exactly_once() {
+        // A 4×4-pixel square with corners on pixel centres, split along the diagonal through
+        // centres: many centres lie exactly on edges.
+        let (p, q, r, s) = (sv(0.5, 0.5), sv(4.5, 0.5), sv(4.5, 4.5), sv(0.5, 4.5));
+        for (first, second) in [([p, q, r], [p, r, s]), ([q, r, s], [q, s, p])] {
+            let mut counts = [[0; 6]; 6];
+            for tri in [first, second] {
+                let [a, mut b, mut c] = tri;
+                if orient(&a, &b, c.x, c.y) < 0.0 {
+                    std::mem::swap(&mut b, &mut c);
+                }
+                let owns = [owns_edge(&b, &c), owns_edge(&c, &a), owns_edge(&a, &b)];
+                for j in 0..6 {
+                    for i in 0..6 {
+                        let (px, py) = (i as f64 + 0.5, j as f64 + 0.5);
+                        let w = [
+                            edge(&b, &c, px, py),
+                            edge(&c, &a, px, py),
+                            edge(&a, &b, px, py),
+                        ];
+                        if w.iter().zip(owns).all(|(&w, o)| w > 0.0 || (w == 0.0 && o)) {
+                            counts[j][i] += 1;
+                        }
+                    }
+                }
+            }
+            // Centres 0..=4 in x and y lie in the closed square; the top-left rule keeps the left and
+            // top sides and drops the right and bottom ones: exactly the 4×4 pixels 0..4.
+            for j in 0..6 {
+                for i in 0..6 {
+                    let expected = usize::from(i < 4 && j < 4);
+                    assert_eq!(counts[j][i], expected, "pixel ({i}, {j})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn edge_values_of_neighbours_are_exact_negations() {
+        let (a, b) = (sv(0.1, 0.7), sv(3.3, 9.1));
+        for (px, py) in [(1.5, 2.5), (2.0, 5.9), (7.5, 0.5)] {
+            assert_eq!(edge(&a, &b, px, py), -edge(&b, &a, px, py));
+        }
+    }
+
+    #[test]
+    fn near_clipping_keeps_the_part_in_front_and_shares_crossings() {
+        let front = MassPoint::new(2.0, DVec3::new(0.0, 0.0, 1.0));
+        let behind = MassPoint::new(-1.0, DVec3::new(1.0, 0.0, 0.0));
+        let side = MassPoint::new(1.0, DVec3::new(0.0, 1.0, 0.0));
+        let polygon = clip_to_near([front, behind, side]);
+        assert_eq!(polygon.len(), 4);
+        assert!(polygon.iter().all(|p| p.mass >= NEAR));
+        assert_eq!(
+            near_crossing(&front, &behind),
+            near_crossing(&behind, &front)
+        );
+        assert!(clip_to_near([behind, behind, behind]).is_empty());
+        assert_eq!(clip_to_near([front, side, front]).len(), 3);
+    }
+}
