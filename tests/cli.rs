@@ -243,3 +243,64 @@ fn help_explains_options_and_the_camera_convention() {
         assert!(help.contains(needle), "--help lacks {needle}");
     }
 }
+
+#[test]
+fn raster_writes_the_same_layout_and_stats_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    quatrace_ok(
+        dir.path(),
+        &[
+            "raster", "--width", "96", "--height", "54", "--stats", "s.json", "-q",
+        ],
+    );
+    let exr = read_exr(&dir.path().join("out/raster.exr"));
+    let names: Vec<&str> = exr.channels.keys().map(String::as_str).collect();
+    assert_eq!(names, ["A", "B", "G", "R", "Z"]);
+    assert!(dir.path().join("out/raster.png").is_file());
+    let stats: serde_json::Value =
+        serde_json::from_slice(&fs::read(dir.path().join("s.json")).unwrap()).unwrap();
+    for key in [
+        "triangles",
+        "instances",
+        "width",
+        "height",
+        "build_ms",
+        "trace_ms",
+        "mrays_per_s",
+        "raster_ms",
+    ] {
+        assert!(
+            stats.get(key).is_some_and(|v| v.is_number()),
+            "key {key} in {stats}"
+        );
+    }
+}
+
+#[test]
+fn raster_is_bit_identical_at_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes_dir().join("many_instances.toml");
+    let scene = scene.to_str().unwrap();
+    let mut files = Vec::new();
+    for threads in ["1", "2", "7"] {
+        let out = format!("r{threads}.exr");
+        quatrace_ok(
+            dir.path(),
+            &[
+                "raster",
+                scene,
+                "-o",
+                &out,
+                "--threads",
+                threads,
+                "-q",
+                "--width",
+                "200",
+                "--height",
+                "120",
+            ],
+        );
+        files.push(fs::read(dir.path().join(out)).unwrap());
+    }
+    assert!(files.iter().all(|f| *f == files[0]));
+}
