@@ -165,6 +165,31 @@ fn pixel_bounds(v: &[ScreenVertex; 3], width: u32, height: u32) -> Option<(u32, 
     (i0 <= i1 && j0 <= j1).then(|| (i0 as u32, j0 as u32, i1 as u32, j1 as u32))
 }
 
+/// The pixels of row `py` that may be inside the triangle, within `[first, last]`: each edge
+/// function is linear along the row, `e(x) = A·x + B`, and bounds x on one side. The span is widened
+/// by a pixel, so it only prunes: coverage is still decided by the exact edge tests.
+fn row_span(v: &[ScreenVertex; 3], py: f64, first: u32, last: u32) -> Option<(u32, u32)> {
+    let (mut lo, mut hi) = (f64::from(first) + 0.5, f64::from(last) + 0.5);
+    for k in 0..3 {
+        let (a, b) = (&v[(k + 1) % 3], &v[(k + 2) % 3]);
+        let slope = -(b.y - a.y);
+        if slope == 0.0 {
+            continue;
+        }
+        let crossing = a.x + (b.x - a.x) * (py - a.y) / (b.y - a.y);
+        if !crossing.is_finite() {
+            continue;
+        }
+        if slope > 0.0 {
+            lo = lo.max(crossing - 1.0);
+        } else {
+            hi = hi.min(crossing + 1.0);
+        }
+    }
+    let (first_px, last_px) = ((lo - 0.5).ceil(), (hi - 0.5).floor());
+    (first_px <= last_px).then(|| (first_px as u32, last_px as u32))
+}
+
 /// Every instance's triangles, clipped and projected, in (instance, triangle) order.
 fn setup(scene: &Scene) -> Vec<ScreenTriangle> {
     let camera = &scene.camera;
@@ -251,7 +276,12 @@ fn rasterize_tile(
         let owns = [owns_edge(b, c), owns_edge(c, a), owns_edge(a, b)];
         for j in j0.max(tile.y0)..=j1.min(tile.y1 - 1) {
             let py = f64::from(j) + 0.5;
-            for i in i0.max(tile.x0)..=i1.min(tile.x1 - 1) {
+            let Some((first, last)) =
+                row_span(&t.vertices, py, i0.max(tile.x0), i1.min(tile.x1 - 1))
+            else {
+                continue;
+            };
+            for i in first..=last {
                 let px = f64::from(i) + 0.5;
                 // Edge functions opposite a, b, c: the unnormalised barycentrics of the centre.
                 let weights = [edge(b, c, px, py), edge(c, a, px, py), edge(a, b, px, py)];
