@@ -27,38 +27,49 @@ fn expectation(path: &Path) -> String {
         .to_string()
 }
 
+/// Each command that reads a scene, with outputs that must not appear.
+const COMMANDS: [&[&str]; 3] = [
+    &["render", "-o", "out.exr", "--png", "out.png"],
+    &["raster", "-o", "out.exr", "--stats", "s.json"],
+    &[
+        "depth-check",
+        "--diff",
+        "d.exr",
+        "--heatmap",
+        "h.png",
+        "--json",
+        "r.json",
+    ],
+];
+
 #[test]
 fn every_bad_input_is_refused_clearly() {
     let files = corpus();
     assert!(files.len() >= 40, "corpus of {} files", files.len());
-    for path in files {
+    for (path, command) in files
+        .iter()
+        .flat_map(|p| COMMANDS.iter().map(move |c| (p, c)))
+    {
         let dir = tempfile::tempdir().unwrap();
-        let out = quatrace(
-            dir.path(),
-            &[
-                "render",
-                path.to_str().unwrap(),
-                "-o",
-                "out.exr",
-                "--png",
-                "out.png",
-            ],
-        );
+        let file = path.file_name().unwrap().to_str().unwrap();
+        let mut args = vec![command[0], path.to_str().unwrap()];
+        args.extend_from_slice(&command[1..]);
+        let out = quatrace(dir.path(), &args);
         let stderr = String::from_utf8_lossy(&out.stderr);
-        let name = path.file_name().unwrap().to_str().unwrap();
+        let name = format!("{} {file}", command[0]);
         assert_eq!(out.status.code(), Some(1), "{name}: {stderr}");
         assert!(!stderr.contains("panicked"), "{name}: {stderr}");
-        let expected = expectation(&path);
+        let expected = expectation(path);
         let first_line = stderr.lines().next().unwrap_or("");
         assert!(first_line.starts_with("error: "), "{name}: {stderr}");
         assert!(
             first_line.contains(&expected),
             "{name}: expected '{expected}' in: {stderr}"
         );
-        let named_file = if name.starts_with("scene_references") {
-            &expected
+        let named_file = if file.starts_with("scene_references") {
+            expected.as_str()
         } else {
-            name
+            file
         };
         assert!(
             first_line.contains(named_file),
@@ -124,6 +135,16 @@ fn assert_usage_error(args: &[&str], expected: &str) {
 
 #[test]
 fn bad_flags_are_usage_errors() {
+    assert_usage_error(&["depth-check", "s.toml", "--rel-tol=-1"], "--rel-tol");
+    assert_usage_error(
+        &["depth-check", "s.toml", "--coverage-tol", "nan"],
+        "--coverage-tol",
+    );
+    assert_usage_error(
+        &["depth-check", "s.toml", "--heatmap", "no/such/dir/h.png"],
+        "does not exist",
+    );
+    assert_usage_error(&["raster", "s.toml", "-o", "s.toml"], "overwrite the input");
     assert_usage_error(
         &["render", "s.toml", "-o", "missing/dir/out.exr"],
         "does not exist",
