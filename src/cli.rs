@@ -58,6 +58,42 @@ enum Command {
     /// pixel. Exits 0 when the paths agree within the tolerances, 3 when they do not.
     #[command(after_long_help = CONVENTIONS)]
     DepthCheck(CheckArgs),
+
+    /// Measure BVH build, primary-ray trace and raster on procedural scenes or scene files.
+    ///
+    /// Built-in scenes (generated in code): sphere-10k, sphere-100k, sphere-1m, sphere-4m (a bumpy
+    /// UV sphere r = 1 + 0.06·sin5ϑ·cos7φ filling ~30 % of the frame), instances-16 (the 1M sphere
+    /// 16 times on a 4×4 grid, random unit quaternions, scales 0.6..1.2) and instances-1000 (a 100k
+    /// sphere 1000 times). Trace and raster times are medians of --repeat frames after one warm-up
+    /// frame; memory is BVH + triangle bytes per unique triangle and the peak RSS so far.
+    Bench(BenchArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct BenchArgs {
+    /// A scene to measure: a built-in name or a scene file (repeatable) [default: every built-in].
+    #[arg(long = "scene", value_name = "S")]
+    scenes: Vec<String>,
+
+    /// Image width in pixels.
+    #[arg(long, default_value_t = 1920, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_IMAGE_SIDE)))]
+    width: u32,
+
+    /// Image height in pixels.
+    #[arg(long, default_value_t = 1080, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_IMAGE_SIDE)))]
+    height: u32,
+
+    /// Worker threads [default: one per core].
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    threads: Option<u16>,
+
+    /// Timed frames per measurement (after one warm-up frame); the median is reported.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..=1000))]
+    repeat: u16,
+
+    /// Write the measurements as JSON.
+    #[arg(long, value_name = "F.json")]
+    json: Option<PathBuf>,
 }
 
 /// What every command reads: the scene and how to run.
@@ -176,6 +212,7 @@ pub fn main() -> i32 {
         Command::Render(args) => run_image(&args, Method::RayTrace),
         Command::Raster(args) => run_image(&args, Method::Rasterize),
         Command::DepthCheck(args) => run_check(&args),
+        Command::Bench(args) => run_bench(&args),
     };
     match result {
         Ok(()) => 0,
@@ -282,15 +319,20 @@ fn milliseconds(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }
 
-/// Loads the scene (or the default one), prints its warnings, applies the size flags and the
-/// thread count. Returns the scene and the load time in ms.
-fn load(input: &SceneArgs) -> Result<(Scene, f64)> {
-    if let Some(n) = input.threads {
+fn set_threads(threads: Option<u16>) -> Result<()> {
+    if let Some(n) = threads {
         rayon::ThreadPoolBuilder::new()
             .num_threads(usize::from(n))
             .build_global()
             .context("cannot set up the worker threads")?;
     }
+    Ok(())
+}
+
+/// Loads the scene (or the default one), prints its warnings, applies the size flags and the
+/// thread count. Returns the scene and the load time in ms.
+fn load(input: &SceneArgs) -> Result<(Scene, f64)> {
+    set_threads(input.threads)?;
     let start = Instant::now();
     let mut scene = match &input.scene {
         Some(path) => Scene::load(path)?,
@@ -509,4 +551,51 @@ fn run_check(args: &CheckArgs) -> Result<()> {
     } else {
         Err(Disagreement.into())
     }
+}
+
+/// `bench`: measure every requested scene and print the table (and the growth with N).
+fn run_bench(args: &BenchArgs) -> Result<()> {
+    check_output_paths([args.json.as_ref()], None)?;
+    crate::scene::check_image_size(args.width, args.height)
+        .map_err(|(_, m)| usage(format!("--width/--height: {m}")))?;
+    set_threads(args.threads)?;
+    let names: Vec<String> = if args.scenes.is_empty() {
+        crate::bench::SCENES.iter().map(|s| s.to_string()).collect()
+    } else {
+        args.scenes.clone()
+    };
+    let mut rows = Vec::new();
+    for name in &names {
+        let start = Instant::now();
+        let scene = match crate::bench::scene(name, args.width, args.height) {
+            Some(scene) => scene,
+            None if Path::new(name).exists() => {
+                let mut scene = Scene::load(Path::new(name))?;
+                scene.set_resolution(args.width, args.height);
+                scene
+            }
+            None => {
+                return Err(usage(format!(
+                    "--scene {name}: neither a built-in benchmark scene ({}) nor a file",
+                    crate::bench::SCENES.join(", ")
+                )));
+            }
+        };
+        let load_ms = milliseconds(start);
+        eprintln!("measuring {name} ...");
+        rows.push(crate::bench::measure(
+            name,
+            &scene,
+            load_ms,
+            usize::from(args.repeat),
+        ));
+    }
+    print!("{}", crate::bench::table(&rows));
+    if let Some(growth) = crate::bench::growth(&rows) {
+        print!("{growth}");
+    }
+    if let Some(path) = &args.json {
+        write_json(path, &rows)?;
+    }
+    Ok(())
 }

@@ -6,6 +6,7 @@
 //! [`render`] (tiles, shading, depth) → [`film`] (EXR/PNG output) → [`cli`] (the command line).
 
 pub mod accel;
+pub mod bench;
 pub mod camera;
 pub mod cli;
 pub mod depth_check;
