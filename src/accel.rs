@@ -5,8 +5,8 @@
 //! Closest hits are totally ordered by `(t, instance, primitive)`, so the answer never depends on the
 //! BVH's shape or traversal order: a brute-force loop over all triangles gives the identical hit.
 
-mod traversal;
-mod triangle;
+pub mod traversal;
+pub mod triangle;
 
 use crate::scene::{Mesh, Scene};
 use crate::transform::InstanceTransform;

@@ -22,48 +22,101 @@ const QUANTIZATION_SLACK: f32 = 1e-3;
 /// error so that a ray touching a box is never culled (Ize, "Robust BVH Ray Traversal", JCGT 2013,
 /// makes the same argument for uncompressed boxes). Returns obvhs's hit mask.
 #[inline(always)]
-pub(super) fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
-    let adjusted_dir_inv = node.compute_extent() * ray.inv_direction;
-    let adjusted_origin = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
-    let slack = SLAB_ROUNDING * adjusted_origin.abs()
-        + (SLAB_ROUNDING * 256.0 + QUANTIZATION_SLACK) * adjusted_dir_inv.abs();
+pub fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+    let mut hits = child_box_hits(node, ray);
+    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
+    let mut hit_mask = 0;
+    while hits != 0 {
+        let child = hits.trailing_zeros() as usize;
+        hits &= hits - 1;
+        hit_mask |= extract_byte64(child_bits8, child) << extract_byte64(bit_index8, child);
+    }
+    hit_mask
+}
+
+/// The slab parameters of a node for a ray: per axis, the quantized plane `q` is crossed at
+/// `q·scale + offset`, and `slack` bounds the rounding error of that expression.
+#[inline(always)]
+fn slab_parameters(node: &CwBvhNode, ray: &Ray) -> (Vec3A, Vec3A, Vec3A) {
+    let scale = node.compute_extent() * ray.inv_direction;
+    let offset = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
+    let slack =
+        SLAB_ROUNDING * offset.abs() + (SLAB_ROUNDING * 256.0 + QUANTIZATION_SLACK) * scale.abs();
+    (scale, offset, slack)
+}
+
+/// The node's quantized child planes per axis, `(near, far)` along the ray's direction.
+#[inline(always)]
+fn child_planes<'a>(node: &'a CwBvhNode, ray: &Ray) -> [(&'a [u8; 8], &'a [u8; 8]); 3] {
     let planes = [
         (&node.child_min_x, &node.child_max_x),
         (&node.child_min_y, &node.child_max_y),
         (&node.child_min_z, &node.child_max_z),
     ];
-    let mut t_min = [ray.tmin; 8];
-    let mut t_max = [ray.tmax; 8];
-    for (k, (lo, hi)) in planes.into_iter().enumerate() {
-        let (near, far) = if ray.direction[k] < 0.0 {
+    std::array::from_fn(|k| {
+        let (lo, hi) = planes[k];
+        if ray.direction[k] < 0.0 {
             (hi, lo)
         } else {
             (lo, hi)
+        }
+    })
+}
+
+/// Bit `c` set when the ray's interval `[tmin, tmax]` meets child `c`'s widened box; SSE2, four
+/// children per instruction (the u8 planes widened to f32 by unpacking, not one by one).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn child_box_hits(node: &CwBvhNode, ray: &Ray) -> u32 {
+    use std::arch::x86_64::*;
+    let (scale, offset, slack) = slab_parameters(node, ray);
+    // SAFETY: SSE2 is part of the x86_64 baseline; the loads read exactly the 8 bytes of a plane.
+    unsafe {
+        let zero = _mm_setzero_si128();
+        let widen = |bytes: &[u8; 8]| {
+            let words = _mm_unpacklo_epi8(_mm_loadl_epi64(bytes.as_ptr().cast()), zero);
+            [
+                _mm_cvtepi32_ps(_mm_unpacklo_epi16(words, zero)),
+                _mm_cvtepi32_ps(_mm_unpackhi_epi16(words, zero)),
+            ]
         };
-        let (scale, offset, margin) = (adjusted_dir_inv[k], adjusted_origin[k], slack[k]);
+        let mut t_min = [_mm_set1_ps(ray.tmin); 2];
+        let mut t_max = [_mm_set1_ps(ray.tmax); 2];
+        for (k, (near, far)) in child_planes(node, ray).into_iter().enumerate() {
+            let (near, far) = (widen(near), widen(far));
+            let s = _mm_set1_ps(scale[k]);
+            let (o, m) = (_mm_set1_ps(offset[k]), _mm_set1_ps(slack[k]));
+            for half in 0..2 {
+                let entry = _mm_sub_ps(_mm_add_ps(_mm_mul_ps(near[half], s), o), m);
+                let exit = _mm_add_ps(_mm_add_ps(_mm_mul_ps(far[half], s), o), m);
+                t_min[half] = _mm_max_ps(t_min[half], entry);
+                t_max[half] = _mm_min_ps(t_max[half], exit);
+            }
+        }
+        let low = _mm_movemask_ps(_mm_cmple_ps(t_min[0], t_max[0]));
+        let high = _mm_movemask_ps(_mm_cmple_ps(t_min[1], t_max[1]));
+        (low | (high << 4)) as u32
+    }
+}
+
+/// Portable version of the same test, one child at a time.
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn child_box_hits(node: &CwBvhNode, ray: &Ray) -> u32 {
+    let (scale, offset, slack) = slab_parameters(node, ray);
+    let mut t_min = [ray.tmin; 8];
+    let mut t_max = [ray.tmax; 8];
+    for (k, (near, far)) in child_planes(node, ray).into_iter().enumerate() {
         for child in 0..8 {
-            let entry = f32::from(near[child]) * scale + offset - margin;
-            let exit = f32::from(far[child]) * scale + offset + margin;
-            t_min[child] = if entry > t_min[child] {
-                entry
-            } else {
-                t_min[child]
-            };
-            t_max[child] = if exit < t_max[child] {
-                exit
-            } else {
-                t_max[child]
-            };
+            let entry = f32::from(near[child]) * scale[k] + offset[k] - slack[k];
+            let exit = f32::from(far[child]) * scale[k] + offset[k] + slack[k];
+            t_min[child] = t_min[child].max(entry);
+            t_max[child] = t_max[child].min(exit);
         }
     }
-    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
-    let mut hit_mask = 0;
-    for child in 0..8 {
-        if t_min[child] <= t_max[child] {
-            hit_mask |= extract_byte64(child_bits8, child) << extract_byte64(bit_index8, child);
-        }
-    }
-    hit_mask
+    (0..8)
+        .filter(|&c| t_min[c] <= t_max[c])
+        .fold(0, |m, c| m | (1 << c))
 }
 
 /// Entries kept inline before the stack spills to the heap (a CWBVH of 10⁹ triangles is ~12 deep).

@@ -11,8 +11,8 @@ const MIN_DIRECTION: f32 = 1e-20;
 
 /// A ray prepared for one space: obvhs's box-test form plus Woop's shear, as dot-product rows.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct PreparedRay {
-    pub(super) ray: Ray,
+pub struct PreparedRay {
+    pub ray: Ray,
     /// `e_kx − Sx·e_kz`: `A·shear_x = A[kx] − Sx·A[kz]` exactly (the other products are 0 or exact).
     shear_x: Vec3A,
     /// `e_ky − Sy·e_kz`.
@@ -24,9 +24,9 @@ pub(super) struct PreparedRay {
     direction: DVec3,
 }
 
-fn safe_reciprocal(d: f32) -> f32 {
-    let magnitude = d.abs().max(MIN_DIRECTION);
-    1.0 / magnitude.copysign(d)
+/// `1/d` per component, with each magnitude clamped below by `MIN_DIRECTION`, keeping the sign.
+fn safe_reciprocal(d: Vec3A) -> Vec3A {
+    d.abs().max(Vec3A::splat(MIN_DIRECTION)).copysign(d).recip()
 }
 
 /// The unit vector along axis `k`.
@@ -35,14 +35,10 @@ fn axis(k: usize) -> Vec3A {
 }
 
 impl PreparedRay {
-    pub(super) fn new(origin64: DVec3, direction64: DVec3) -> Self {
+    pub fn new(origin64: DVec3, direction64: DVec3) -> Self {
         let origin = origin64.as_vec3a();
         let direction = direction64.as_vec3a();
-        let inv_direction = Vec3A::new(
-            safe_reciprocal(direction.x),
-            safe_reciprocal(direction.y),
-            safe_reciprocal(direction.z),
-        );
+        let inv_direction = safe_reciprocal(direction);
         let ray = Ray {
             origin,
             direction,
@@ -57,12 +53,12 @@ impl PreparedRay {
         if direction[kz] < 0.0 {
             std::mem::swap(&mut kx, &mut ky);
         }
-        let dz = direction[kz];
+        let inv_dz = 1.0 / direction[kz];
         Self {
             ray,
-            shear_x: axis(kx) - (direction[kx] / dz) * axis(kz),
-            shear_y: axis(ky) - (direction[ky] / dz) * axis(kz),
-            scale_z: (1.0 / dz) * axis(kz),
+            shear_x: axis(kx) - (direction[kx] * inv_dz) * axis(kz),
+            shear_y: axis(ky) - (direction[ky] * inv_dz) * axis(kz),
+            scale_z: inv_dz * axis(kz),
             origin: origin64,
             direction: direction64,
         }
@@ -81,7 +77,7 @@ impl PreparedRay {
     /// into ray space, the 2D edge functions decide coverage, and an edge function that rounds to
     /// exactly zero is recomputed in `f64`. Returns `(t, b1, b2)` for `t` in `[NEAR_MASS, t_max]`.
     #[inline(always)]
-    pub(super) fn intersect(&self, tri: &[Vec3A; 3], t_max: f32) -> Option<(f32, Vec2)> {
+    pub fn intersect(&self, tri: &[Vec3A; 3], t_max: f32) -> Option<(f32, Vec2)> {
         let o = self.ray.origin;
         let (a, b, c) = (tri[0] - o, tri[1] - o, tri[2] - o);
         let (ax, ay) = (a.dot(self.shear_x), a.dot(self.shear_y));
