@@ -66,8 +66,9 @@ mod tests {
         scene
     }
 
-    /// Z is the planar depth `(P − E)·N` of the hit point, where P is rebuilt independently from
-    /// the hit's instance, triangle and barycentrics (measured worst: 4.8e-7 of the distance; asserted: 2e-6), for θ far from 90° too.
+    /// Z is the planar depth `(P − E)·N` of the hit point `P = E + t·D`, and that point lies on
+    /// the hit triangle (placed in the world independently, by the instance's forward transform):
+    /// on its plane to 1e-9 of the distance, and inside it up to the f32 barycentrics' rounding.
     #[test]
     fn z_is_the_planar_depth_of_the_hit_point() {
         for name in [
@@ -83,9 +84,10 @@ mod tests {
             let mut checked = 0;
             for j in 0..camera.height {
                 for i in 0..camera.width {
+                    let direction = camera.pixel_ray_direction(i, j);
                     let ray = WorldRay {
                         origin: camera.position,
-                        direction: camera.pixel_ray_direction(i, j),
+                        direction,
                     };
                     let z = film.z[(j * camera.width + i) as usize];
                     let Some(hit) = accel.intersect(&ray) else {
@@ -96,12 +98,21 @@ mod tests {
                     let [a, b, c] = scene.meshes[instance.mesh]
                         .triangle_vertices(hit.primitive as usize)
                         .map(|v| instance.transform.world_from_local_point(v.as_dvec3()));
-                    let (b1, b2) = (f64::from(hit.barycentrics.x), f64::from(hit.barycentrics.y));
-                    let p: DVec3 = a * (1.0 - b1 - b2) + b * b1 + c * b2;
-                    let depth = (p - camera.position).dot(camera.view_normal());
-                    let scale = (p - camera.position).length();
+                    let p = camera.position + hit.mass * direction;
+                    let distance = (p - camera.position).length();
+                    let normal = (b - a).cross(c - a).normalize();
                     assert!(
-                        (f64::from(z) - depth).abs() <= 2e-6 * scale,
+                        (p - a).dot(normal).abs() <= 1e-9 * distance,
+                        "{name} ({i}, {j}): off the plane"
+                    );
+                    let (b1, b2) = (f64::from(hit.barycentrics.x), f64::from(hit.barycentrics.y));
+                    assert!(
+                        b1 >= -1e-5 && b2 >= -1e-5 && b1 + b2 <= 1.0 + 1e-5,
+                        "{name} ({i}, {j}): outside"
+                    );
+                    let depth = (p - camera.position).dot(camera.view_normal());
+                    assert!(
+                        (f64::from(z) - depth).abs() <= 1e-7 * depth,
                         "{name} ({i}, {j}): Z {z} vs {depth}"
                     );
                     checked += 1;
