@@ -54,18 +54,19 @@ fn every_scene_passes_the_depth_check_with_default_tolerances() {
     }
 }
 
-/// The check can fail: with zero tolerance, the 2-ulp differences of the θ = 20° scene make it
-/// report a disagreement with exit code 3, naming the worst pixel.
+/// The check can fail: with zero tolerances, the one-ulp depth differences of the rolled-camera
+/// scene (measured: max 1.0e-7 at a single pixel, from rounding f64 depths to f32 on either side of
+/// a tie) make it report a disagreement with exit code 3, naming the worst pixel.
 #[test]
 fn a_disagreement_exits_with_3() {
-    let scene = scenes_dir().join("theta_20.toml");
+    let scene = scenes_dir().join("rolled_camera.toml");
     let (code, report, stdout) = check(
         scene.to_str().unwrap(),
         &["--rel-tol", "0", "--coverage-tol", "0"],
     );
+    assert!(report["max_rel_error"].as_f64().unwrap() > 0.0, "{report}");
     assert_eq!(code, Some(3), "{stdout}");
     assert_eq!(report["pass"], false);
-    assert!(report["max_rel_error"].as_f64().unwrap() > 0.0);
     assert!(report["worst_pixel"].is_array());
     assert!(
         stdout.contains("DISAGREE") && stdout.contains("worst pixel"),
