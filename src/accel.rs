@@ -5,6 +5,7 @@
 //! Closest hits are totally ordered by `(t, instance, primitive)`, so the answer never depends on the
 //! BVH's shape or traversal order: a brute-force loop over all triangles gives the identical hit.
 
+mod coherent;
 pub mod traversal;
 pub mod triangle;
 

@@ -53,7 +53,6 @@ pub fn shade(scene: &Scene, instance: u32, primitive: u32, direction: DVec3, mas
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::DVec3;
     use obvhs::BvhBuildParams;
     use std::path::Path;
 

@@ -440,3 +440,70 @@ proptest! {
         prop_assert!((bary.as_dvec2() - glam::DVec2::new(b1, b2)).length() < 1e-3);
     }
 }
+
+/// Coherent packets give exactly the single-ray hits, on every scene in `scenes/` and on the
+/// random-instance scene, with tiles of odd sizes at the image border.
+#[test]
+fn packets_equal_single_rays_on_every_scene() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let mut scenes: Vec<Scene> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .map(|p| Scene::load(&p).unwrap())
+        .collect();
+    scenes.push(many_instances(150, &mut rng()));
+    for mut scene in scenes {
+        scene.set_resolution(157, 93);
+        let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+        let camera = &scene.camera;
+        let mut compared = 0;
+        for tile in crate::film::tiles(camera.width, camera.height) {
+            let packets = accel.intersect_primary(camera, tile);
+            for ((i, j), packet_hit) in tile.pixels().zip(packets) {
+                let ray = WorldRay {
+                    origin: camera.position,
+                    direction: camera.pixel_ray_direction(i, j),
+                };
+                assert_eq!(packet_hit, accel.intersect(&ray), "pixel ({i}, {j})");
+                compared += usize::from(packet_hit.is_some());
+            }
+        }
+        assert!(compared > 0);
+    }
+}
+
+/// Regression: a ray direction component of −0.0 (the centre column of an odd-width image, or a
+/// 180° rotation of an instance) made the box test swap near and far planes and cull every box,
+/// so the single-ray traversal missed what brute force and the packets found.
+#[test]
+fn negative_zero_direction_components_do_not_cull() {
+    let cube = mesh("cube", crate::scene::builtin::cube());
+    let flipped = InstanceTransform {
+        translation: DVec3::new(0.3, 0.2, -4.0),
+        rotation: Quaternion::from_axis_angle(DVec3::Z, std::f64::consts::PI),
+        scale: DVec3::new(0.5, 0.8, 0.5),
+    };
+    let scene = scene_of(
+        vec![cube],
+        vec![Instance {
+            mesh: 0,
+            transform: flipped,
+            color: None,
+        }],
+    );
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    for direction in [
+        DVec3::new(-0.0, -0.0, -1.0),
+        DVec3::new(0.0, -0.0, -1.0),
+        DVec3::new(-0.0, 0.01, -1.0),
+    ] {
+        let ray = WorldRay {
+            origin: DVec3::new(0.3, 0.2, 0.0),
+            direction,
+        };
+        let hit = accel.intersect(&ray);
+        assert!(hit.is_some(), "direction {direction:?}");
+        assert_eq!(hit, accel.intersect_brute_force(&ray));
+    }
+}

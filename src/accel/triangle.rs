@@ -24,9 +24,13 @@ pub struct PreparedRay {
     direction: DVec3,
 }
 
-/// `1/d` per component, with each magnitude clamped below by `MIN_DIRECTION`, keeping the sign.
+/// `1/d` per component, with each magnitude clamped below by `MIN_DIRECTION`. A zero component of
+/// either sign gets the positive reciprocal: the box test picks near and far planes by `d < 0`,
+/// which is false for `−0.0`, so a negative reciprocal there would swap them and cull every box
+/// (obvhs's own `safe_inverse` has this flaw).
 fn safe_reciprocal(d: Vec3A) -> Vec3A {
-    d.abs().max(Vec3A::splat(MIN_DIRECTION)).copysign(d).recip()
+    let magnitude = d.abs().max(Vec3A::splat(MIN_DIRECTION));
+    Vec3A::select(d.cmplt(Vec3A::ZERO), -magnitude, magnitude).recip()
 }
 
 /// The unit vector along axis `k`.
