@@ -27,6 +27,11 @@ pub struct Camera {
     sandwich: PerspectiveSandwich,
     /// `cscθ · tan(φ/2)`: the half-height of the image on the plane S at distance `cscθ`.
     image_half_height: f64,
+    /// The inverse sandwich applied to the image point of raster position (0, 0) …
+    corner_direction: DVec3,
+    /// … and to the image-plane steps of one pixel right and one pixel down (it is linear).
+    step_x: DVec3,
+    step_y: DVec3,
 }
 
 impl Camera {
@@ -40,7 +45,7 @@ impl Camera {
         height: u32,
     ) -> Self {
         let normal = orientation.rotate(DVec3::NEG_Z);
-        Self {
+        let mut camera = Self {
             position,
             orientation,
             fov_y,
@@ -51,7 +56,19 @@ impl Camera {
             up: orientation.rotate(DVec3::Y),
             sandwich: PerspectiveSandwich::new(position, normal, theta),
             image_half_height: (fov_y / 2.0).tan() / theta.sin(),
-        }
+            corner_direction: DVec3::ZERO,
+            step_x: DVec3::ZERO,
+            step_y: DVec3::ZERO,
+        };
+        // The inverse sandwich is linear: apply it once to the image point of raster (0, 0) and to
+        // the two one-pixel steps of w; a pixel's ray is then their affine combination.
+        let unproject_step = |w: DVec3| camera.sandwich.unproject(Quaternion::pure(w)).vector;
+        camera.corner_direction = camera
+            .sandwich
+            .ray_direction(camera.image_offset_from_ndc(-1.0, 1.0));
+        camera.step_x = unproject_step(camera.image_offset_from_ndc(2.0 / f64::from(width), 0.0));
+        camera.step_y = unproject_step(camera.image_offset_from_ndc(0.0, -2.0 / f64::from(height)));
+        camera
     }
 
     /// The same camera at another resolution.
@@ -120,11 +137,10 @@ impl Camera {
 
     /// The primary ray direction through a raster position, by the inverse perspective sandwich:
     /// `q(N, θ/2)(O + cotθ N + w)q(N, θ/2) = cscθ N + w`. It is deliberately not normalised, so the
-    /// ray parameter of a hit is its mass.
+    /// ray parameter of a hit is its mass. Since `w` is affine in the raster position and the
+    /// sandwich is linear, this is the sandwiched corner plus `px` and `py` sandwiched pixel steps.
     pub fn ray_direction(&self, px: f64, py: f64) -> DVec3 {
-        let (x, y) = self.ndc_from_raster(px, py);
-        self.sandwich
-            .ray_direction(self.image_offset_from_ndc(x, y))
+        self.corner_direction + px * self.step_x + py * self.step_y
     }
 
     /// The ray direction through the centre of pixel (i, j).

@@ -1,25 +1,24 @@
 //! The ray tracer: primary rays from the camera's inverse sandwich, traced in parallel tiles, shaded
 //! with a headlight, with planar depth `Z = t/sinθ` (MATH.md).
 
-use crate::accel::{Accel, WorldRay};
+use crate::accel::Accel;
 use crate::film::{Film, Sample};
 use crate::scene::Scene;
 use glam::DVec3;
 use indicatif::ProgressBar;
 
-/// Renders the scene's camera view. Each pixel depends on nothing but its own ray, so the image is
-/// bit-identical at any thread count. `progress` advances once per tile.
+/// Renders the scene's camera view, tracing each tile's primary rays as coherent packets (whose
+/// hits equal single-ray traversal's). Each pixel depends on nothing but its own ray, so the image
+/// is bit-identical at any thread count. `progress` advances once per tile.
 pub fn render(scene: &Scene, accel: &Accel, progress: &ProgressBar) -> Film {
     let camera = &scene.camera;
     Film::from_tiles(camera.width, camera.height, progress, |tile| {
         tile.pixels()
-            .map(|(i, j)| {
-                let ray = WorldRay {
-                    origin: camera.position,
-                    direction: camera.pixel_ray_direction(i, j),
-                };
-                accel.intersect(&ray).map_or(Sample::MISS, |hit| {
-                    shade(scene, hit.instance, hit.primitive, ray.direction, hit.mass)
+            .zip(accel.intersect_primary(camera, tile))
+            .map(|((i, j), hit)| {
+                hit.map_or(Sample::MISS, |hit| {
+                    let direction = camera.pixel_ray_direction(i, j);
+                    shade(scene, hit.instance, hit.primitive, direction, hit.mass)
                 })
             })
             .collect()
@@ -53,6 +52,7 @@ pub fn shade(scene: &Scene, instance: u32, primitive: u32, direction: DVec3, mas
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::accel::WorldRay;
     use obvhs::BvhBuildParams;
     use std::path::Path;
 
