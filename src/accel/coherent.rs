@@ -1,18 +1,24 @@
 //! Coherent primary rays: all rays of a small pixel block share the eye, so the block traverses the
-//! BVH once. A node is skipped when its box lies outside the block's frustum, behind the near
-//! plane, or beyond every ray's current hit (in mass, which is the ray parameter); at a leaf each
-//! triangle is tested only against the rays whose pixel centres fall in its projected bounding box.
-//! Every ray/triangle test is the single-ray watertight test, so the hits are the same.
+//! BVH once. A box is skipped when it lies outside the block's frustum, behind the near plane, or
+//! (projected onto the image) covers only pixels whose rays already hit something nearer than the
+//! box's least mass — the mass being the ray parameter. At a leaf each triangle is tested only
+//! against the rays whose pixel centres fall in its projected bounding box. Every ray/triangle test
+//! is the single-ray watertight test, so the hits are the same as single-ray traversal's.
 
 use super::{triangle::PreparedRay, Accel, Blas, Hit, InstanceEntry, WorldRay, NEAR_MASS};
 use crate::camera::Camera;
 use crate::film::Tile;
 use crate::transform::InstanceTransform;
-use glam::{DVec3, Vec3A};
+use glam::{DVec2, DVec3};
 use obvhs::cwbvh::CwBvh;
+use std::cell::RefCell;
 
 /// Pixels on a side of a packet (a render tile is split into packets).
 pub const PACKET: u32 = 8;
+
+/// Relative slack on mass comparisons (the tabulated affine maps carry ~1e-16 of rounding; the
+/// watertight test's `f32` distances ~1e-7).
+const MASS_SLACK: f64 = 1e-6;
 
 /// An affine function `f(x) = n·x + c` of a point.
 #[derive(Clone, Copy, Debug)]
@@ -26,15 +32,10 @@ impl Affine {
         self.n.dot(x) + self.c
     }
 
-    /// The largest and smallest values over a box.
+    /// The smallest and largest values over a box.
     fn range(&self, lo: DVec3, hi: DVec3) -> (f64, f64) {
-        let pick = |take_hi: bool, l: f64, h: f64| if take_hi { h } else { l };
-        let upper = DVec3::new(
-            pick(self.n.x >= 0.0, lo.x, hi.x),
-            pick(self.n.y >= 0.0, lo.y, hi.y),
-            pick(self.n.z >= 0.0, lo.z, hi.z),
-        );
-        let lower = lo + hi - upper;
+        let upper = DVec3::select(self.n.cmpge(DVec3::ZERO), hi, lo);
+        let lower = DVec3::select(self.n.cmpge(DVec3::ZERO), lo, hi);
         (self.at(lower), self.at(upper))
     }
 
@@ -47,8 +48,8 @@ impl Affine {
     }
 }
 
-/// The packet's culling functions in one space: four frustum planes (inside ≥ 0), the mass, and
-/// the two image coordinates before division by the mass (raster `x = a/m`, `y = b/m`, affine).
+/// A packet's culling functions in one space: four frustum planes (inside ≥ 0), the mass, and the
+/// raster coordinates times the mass (affine, so raster `x = raster_x/mass`).
 #[derive(Clone, Copy, Debug)]
 struct Bounds {
     planes: [Affine; 4],
@@ -58,6 +59,46 @@ struct Bounds {
 }
 
 impl Bounds {
+    /// The culling functions of a pixel block in world space.
+    fn new(camera: &Camera, tile: Tile) -> Self {
+        // Corner rays through the outermost pixel centres, pushed out by 1/64 pixel.
+        let margin = 0.5 - 1.0 / 64.0;
+        let (x0, y0) = (f64::from(tile.x0) + margin, f64::from(tile.y0) + margin);
+        let (x1, y1) = (f64::from(tile.x1) - margin, f64::from(tile.y1) - margin);
+        let corners =
+            [(x0, y0), (x1, y0), (x1, y1), (x0, y1)].map(|(x, y)| camera.ray_direction(x, y));
+        let centre = camera.ray_direction((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        let eye = camera.position;
+        let planes = std::array::from_fn(|k| {
+            let n = corners[k].cross(corners[(k + 1) % 4]);
+            let n = if n.dot(centre) < 0.0 { -n } else { n }.normalize();
+            Affine { n, c: -n.dot(eye) }
+        });
+        // Tabulate the forward sandwich's mass and raster·mass at E + 2N and its neighbours along
+        // the axes (all of mass ≥ sinθ); both are affine in the point.
+        let at = |p: DVec3| {
+            let mp = camera.project(p);
+            let (rx, ry) = camera.raster_from_mass_point(mp).unwrap_or_default();
+            DVec3::new(mp.mass, rx * mp.mass, ry * mp.mass)
+        };
+        let base = eye + 2.0 * camera.view_normal();
+        let origin = at(base);
+        let rows = [DVec3::X, DVec3::Y, DVec3::Z].map(|axis| at(base + axis) - origin);
+        let affine = |k: usize| {
+            let n = DVec3::new(rows[0][k], rows[1][k], rows[2][k]);
+            Affine {
+                n,
+                c: origin[k] - n.dot(base),
+            }
+        };
+        Self {
+            planes,
+            mass: affine(0),
+            raster_x: affine(1),
+            raster_y: affine(2),
+        }
+    }
+
     fn to_local(&self, t: &InstanceTransform) -> Self {
         Self {
             planes: self.planes.map(|p| p.to_local(t)),
@@ -67,80 +108,91 @@ impl Bounds {
         }
     }
 
-    /// Whether a box may hold a hit for some ray of the packet nearer than `max_t`.
-    fn may_hit(&self, lo: DVec3, hi: DVec3, max_t: f64) -> bool {
+    /// The pixels of `tile` whose centre rays may meet the convex hull of `points`: the rectangle
+    /// their projections span (padded by 1/1000 pixel); the whole tile when a point is not in
+    /// front of the near plane (it has no projection); `None` when no pixel can.
+    fn covered_pixels(&self, points: &[DVec3], tile: Tile) -> Option<Tile> {
+        let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+        for &p in points {
+            let m = self.mass.at(p);
+            if !(m > f64::from(NEAR_MASS)) {
+                return Some(tile);
+            }
+            let raster = DVec2::new(self.raster_x.at(p), self.raster_y.at(p)) / m;
+            (lo, hi) = (lo.min(raster), hi.max(raster));
+        }
+        let pad = 1e-3;
+        let first = |v: f64, start: u32| (v - pad - 0.5).ceil().max(f64::from(start));
+        let last = |v: f64, end: u32| (v + pad - 0.5).floor().min(f64::from(end) - 1.0);
+        let (i0, i1) = (first(lo.x, tile.x0), last(hi.x, tile.x1));
+        let (j0, j1) = (first(lo.y, tile.y0), last(hi.y, tile.y1));
+        (i0 <= i1 && j0 <= j1).then(|| Tile {
+            x0: i0 as u32,
+            y0: j0 as u32,
+            x1: i1 as u32 + 1,
+            y1: j1 as u32 + 1,
+        })
+    }
+
+    /// The least mass of a box, if it may hold a hit nearer than the current hits of the rays it
+    /// covers: `nearest_t` is the least current hit distance of the packet (a box in front of it
+    /// cannot be occluded), `max_t_in` the largest over a pixel rectangle.
+    fn box_may_hit(
+        &self,
+        lo: DVec3,
+        hi: DVec3,
+        tile: Tile,
+        nearest_t: f64,
+        max_t_in: impl Fn(Tile) -> f64,
+    ) -> Option<f64> {
         let (min_mass, max_mass) = self.mass.range(lo, hi);
-        max_mass >= f64::from(NEAR_MASS) * (1.0 - 1e-6)
-            && min_mass <= max_t * (1.0 + 1e-6) + 1e-9
-            && self.planes.iter().all(|p| p.range(lo, hi).1 >= 0.0)
+        let outside = self.planes.iter().any(|p| p.range(lo, hi).1 < 0.0);
+        if max_mass < f64::from(NEAR_MASS) * (1.0 - MASS_SLACK) || outside {
+            return None;
+        }
+        if min_mass <= nearest_t {
+            return Some(min_mass);
+        }
+        let corners: [DVec3; 8] = std::array::from_fn(|k| {
+            DVec3::select(glam::BVec3::new(k & 1 != 0, k & 2 != 0, k & 4 != 0), hi, lo)
+        });
+        let pixels = self.covered_pixels(&corners, tile)?;
+        (min_mass <= max_t_in(pixels) * (1.0 + MASS_SLACK)).then_some(min_mass)
     }
 }
 
-/// The rays of one packet: pixel block, world directions, current closest hits.
+/// The rays of one packet: its pixel block, their world directions and current closest hits.
 struct Packet {
     tile: Tile,
     origin: DVec3,
     directions: Vec<DVec3>,
     best: Vec<Option<Hit>>,
-    /// The largest current hit distance over the packet (infinite while a ray has none).
-    max_t: f64,
+    /// The least current hit distance over the packet (infinite while a ray has none).
+    nearest_t: f64,
 }
 
 impl Packet {
-    fn update_max_t(&mut self) {
-        self.max_t = self.best.iter().fold(0.0, |m: f64, h| {
-            m.max(h.map_or(f64::INFINITY, |h| f64::from(h.t)))
-        });
+    /// Index of pixel `(i, j)` in the packet.
+    fn index(&self, i: u32, j: u32) -> usize {
+        (j - self.tile.y0) as usize * (self.tile.x1 - self.tile.x0) as usize
+            + (i - self.tile.x0) as usize
     }
-}
 
-/// The culling functions of a packet in world space, from the camera and the packet's corners.
-fn world_bounds(camera: &Camera, tile: Tile) -> Bounds {
-    // Corner rays through the outermost pixel centres, pushed out by 1/64 pixel.
-    let (x0, y0) = (
-        f64::from(tile.x0) + 0.5 - 1.0 / 64.0,
-        f64::from(tile.y0) + 0.5 - 1.0 / 64.0,
-    );
-    let (x1, y1) = (
-        f64::from(tile.x1) - 0.5 + 1.0 / 64.0,
-        f64::from(tile.y1) - 0.5 + 1.0 / 64.0,
-    );
-    let corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)].map(|(x, y)| camera.ray_direction(x, y));
-    let centre = camera.ray_direction((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-    let eye = camera.position;
-    let planes = std::array::from_fn(|k| {
-        let mut n = corners[k].cross(corners[(k + 1) % 4]);
-        if n.dot(centre) < 0.0 {
-            n = -n;
-        }
-        let n = n.normalize();
-        Affine { n, c: -n.dot(eye) }
-    });
-    // The mass and the raster coordinates times the mass are affine in the point: tabulate them
-    // from the forward sandwich at E + 2N and its neighbours along the axes (all of mass ≥ sinθ).
-    let at = |p: DVec3| {
-        let mp = camera.project(p);
-        let (rx, ry) = camera.raster_from_mass_point(mp).unwrap_or((0.0, 0.0));
-        (mp.mass, rx * mp.mass, ry * mp.mass)
-    };
-    let base = eye + 2.0 * camera.view_normal();
-    let (m0, a0, b0) = at(base);
-    let mut coefficients = [DVec3::ZERO; 3];
-    for (axis, unit) in [DVec3::X, DVec3::Y, DVec3::Z].into_iter().enumerate() {
-        let (m, a, b) = at(base + unit);
-        coefficients[0][axis] = m - m0;
-        coefficients[1][axis] = a - a0;
-        coefficients[2][axis] = b - b0;
+    fn update_nearest_t(&mut self) {
+        self.nearest_t = self
+            .best
+            .iter()
+            .map(|h| h.map_or(f64::INFINITY, |h| f64::from(h.t)))
+            .fold(f64::INFINITY, f64::min);
     }
-    let affine = |n: DVec3, value_at_base: f64| Affine {
-        n,
-        c: value_at_base - n.dot(base),
-    };
-    Bounds {
-        planes,
-        mass: affine(coefficients[0], m0),
-        raster_x: affine(coefficients[1], a0),
-        raster_y: affine(coefficients[2], b0),
+
+    /// The largest current hit distance over the rays of a pixel rectangle (infinite while one of
+    /// them has no hit).
+    fn max_t_in(&self, pixels: Tile) -> f64 {
+        pixels
+            .pixels()
+            .map(|(i, j)| self.best[self.index(i, j)].map_or(f64::INFINITY, |h| f64::from(h.t)))
+            .fold(0.0, f64::max)
     }
 }
 
@@ -152,46 +204,43 @@ fn child_box(bvh: &CwBvh, node: usize, child: usize) -> (DVec3, DVec3) {
     (aabb.min.as_dvec3() - quantum, aabb.max.as_dvec3() + quantum)
 }
 
-/// Visits the CwBvh under `bounds`: `leaf(first_slot, count)` is called for every leaf whose box
-/// may hold a hit nearer than `max_t()`; nearer children (by least mass) are visited first.
+/// Visits the CwBvh under `bounds` for the rays of `tile`: `leaf(first_slot, count)` is called for
+/// every leaf whose box may hold a hit nearer than the current hits of the rays it covers;
+/// nearer children (by least mass) are visited first.
 fn traverse(
     bvh: &CwBvh,
     bounds: &Bounds,
-    mut max_t: impl FnMut() -> f64,
+    packet: &RefCell<Packet>,
     mut leaf: impl FnMut(usize, usize),
 ) {
+    let tile = packet.borrow().tile;
     if bvh.nodes.is_empty() {
         return;
     }
     let mut stack = vec![0usize];
     while let Some(index) = stack.pop() {
         let node = &bvh.nodes[index];
-        let mut children: [(f64, usize); 8] = [(0.0, 0); 8];
+        let mut children = [(0.0, 0usize); 8];
         let mut count = 0;
-        let limit = max_t();
-        for child in 0..8 {
-            if node.is_child_empty(child) {
-                continue;
-            }
+        let current = packet.borrow();
+        for child in (0..8).filter(|&c| !node.is_child_empty(c)) {
             let (lo, hi) = child_box(bvh, index, child);
-            if bounds.may_hit(lo, hi, limit) {
-                children[count] = (bounds.mass.range(lo, hi).0, child);
+            let max_t_in = |pixels| current.max_t_in(pixels);
+            if let Some(min_mass) = bounds.box_may_hit(lo, hi, tile, current.nearest_t, max_t_in) {
+                children[count] = (min_mass, child);
                 count += 1;
             }
         }
+        drop(current);
         let children = &mut children[..count];
         children.sort_by(|a, b| b.0.total_cmp(&a.0));
         // Farthest first onto the stack; leaves are handled nearest first right away.
-        for &(_, child) in children.iter() {
-            if !node.is_leaf(child) {
-                stack.push(node.child_node_index(child) as usize);
-            }
+        for &(_, child) in children.iter().filter(|(_, c)| !node.is_leaf(*c)) {
+            stack.push(node.child_node_index(child) as usize);
         }
-        for &(_, child) in children.iter().rev() {
-            if node.is_leaf(child) {
-                let (first, count) = node.child_primitives(child);
-                leaf(first as usize, count as usize);
-            }
+        for &(_, child) in children.iter().rev().filter(|(_, c)| node.is_leaf(*c)) {
+            let (first, count) = node.child_primitives(child);
+            leaf(first as usize, count as usize);
         }
     }
 }
@@ -225,57 +274,44 @@ impl Accel {
             .pixels()
             .map(|(i, j)| camera.pixel_ray_direction(i, j))
             .collect();
-        let mut packet = Packet {
+        let packet = RefCell::new(Packet {
             tile: block,
             origin: camera.position,
             best: vec![None; directions.len()],
             directions,
-            max_t: f64::INFINITY,
-        };
-        let bounds = world_bounds(camera, block);
-        let packet_cell = std::cell::RefCell::new(&mut packet);
-        traverse(
-            &self.tlas,
-            &bounds,
-            || packet_cell.borrow().max_t,
-            |first, count| {
-                for slot in first..first + count {
-                    let instance = self.tlas.primitive_indices[slot];
-                    let entry = &self.instances[instance as usize];
-                    let local = bounds.to_local(&entry.transform);
-                    self.trace_instance(&mut packet_cell.borrow_mut(), entry, instance, &local);
-                }
-            },
-        );
-        packet
+            nearest_t: f64::INFINITY,
+        });
+        let bounds = Bounds::new(camera, block);
+        traverse(&self.tlas, &bounds, &packet, |first, count| {
+            for slot in first..first + count {
+                let instance = self.tlas.primitive_indices[slot];
+                let entry = &self.instances[instance as usize];
+                self.trace_instance(&packet, entry, instance, &bounds.to_local(&entry.transform));
+            }
+        });
+        packet.into_inner()
     }
 
     fn trace_instance(
         &self,
-        packet: &mut Packet,
+        packet: &RefCell<Packet>,
         entry: &InstanceEntry,
         instance: u32,
         bounds: &Bounds,
     ) {
         let blas = &self.blases[entry.blas];
-        let mut local_rays: Vec<Option<PreparedRay>> = vec![None; packet.directions.len()];
-        let packet = std::cell::RefCell::new(packet);
-        traverse(
-            &blas.bvh,
-            bounds,
-            || packet.borrow().max_t,
-            |first, count| {
-                let packet = &mut *packet.borrow_mut();
-                let mut updated = false;
-                for slot in first..first + count {
-                    updated |=
-                        test_triangle(blas, slot, instance, entry, bounds, packet, &mut local_rays);
-                }
-                if updated {
-                    packet.update_max_t();
-                }
-            },
-        );
+        let mut local_rays: Vec<Option<PreparedRay>> = vec![None; packet.borrow().tile.len()];
+        traverse(&blas.bvh, bounds, packet, |first, count| {
+            let packet = &mut *packet.borrow_mut();
+            let mut updated = false;
+            for slot in first..first + count {
+                updated |=
+                    test_triangle(blas, slot, instance, entry, bounds, packet, &mut local_rays);
+            }
+            if updated {
+                packet.update_nearest_t();
+            }
+        });
     }
 }
 
@@ -291,62 +327,25 @@ fn test_triangle(
     local_rays: &mut [Option<PreparedRay>],
 ) -> bool {
     let triangle = &blas.triangles[slot];
-    let tile = packet.tile;
-    let (mut i0, mut i1, mut j0, mut j1) = (tile.x0, tile.x1 - 1, tile.y0, tile.y1 - 1);
-    let projected: Option<Vec<(f64, f64)>> = triangle
-        .iter()
-        .map(|v: &Vec3A| {
-            let v = v.as_dvec3();
-            let m = bounds.mass.at(v);
-            (m > f64::from(NEAR_MASS))
-                .then(|| (bounds.raster_x.at(v) / m, bounds.raster_y.at(v) / m))
-        })
-        .collect();
-    if let Some(points) = projected {
-        let pad = 1e-3;
-        let (min_x, max_x) = points
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
-                (l.min(p.0), h.max(p.0))
-            });
-        let (min_y, max_y) = points
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
-                (l.min(p.1), h.max(p.1))
-            });
-        let first = |lo: f64| (lo - pad - 0.5).ceil();
-        let last = |hi: f64| (hi + pad - 0.5).floor();
-        let clamp = |v: f64, lo: u32, hi: u32| v.clamp(f64::from(lo), f64::from(hi)) as u32;
-        if last(max_x) < f64::from(tile.x0)
-            || first(min_x) > f64::from(tile.x1 - 1)
-            || last(max_y) < f64::from(tile.y0)
-            || first(min_y) > f64::from(tile.y1 - 1)
-        {
-            return false;
-        }
-        i0 = clamp(first(min_x), tile.x0, tile.x1 - 1);
-        i1 = clamp(last(max_x), tile.x0, tile.x1 - 1);
-        j0 = clamp(first(min_y), tile.y0, tile.y1 - 1);
-        j1 = clamp(last(max_y), tile.y0, tile.y1 - 1);
-    }
-    let width = (tile.x1 - tile.x0) as usize;
+    let vertices = triangle.map(|v| v.as_dvec3());
+    let Some(pixels) = bounds.covered_pixels(&vertices, packet.tile) else {
+        return false;
+    };
     let mut updated = false;
-    for j in j0..=j1 {
-        for i in i0..=i1 {
-            let k = (j - tile.y0) as usize * width + (i - tile.x0) as usize;
-            let ray = local_rays[k].get_or_insert_with(|| {
-                entry.local_ray(&WorldRay {
-                    origin: packet.origin,
-                    direction: packet.directions[k],
-                })
-            });
-            let best = &mut packet.best[k];
-            let t_max = best.map_or(f32::INFINITY, |h| h.t);
-            if let Some(hit) = blas.hit(ray, triangle, slot, instance, t_max) {
-                if best.is_none_or(|b| hit.is_before(&b)) {
-                    *best = Some(hit);
-                    updated = true;
-                }
+    for (i, j) in pixels.pixels() {
+        let k = packet.index(i, j);
+        let ray = local_rays[k].get_or_insert_with(|| {
+            entry.local_ray(&WorldRay {
+                origin: packet.origin,
+                direction: packet.directions[k],
+            })
+        });
+        let best = &mut packet.best[k];
+        let t_max = best.map_or(f32::INFINITY, |h| h.t);
+        if let Some(hit) = blas.hit(ray, triangle, slot, instance, t_max) {
+            if best.is_none_or(|b| hit.is_before(&b)) {
+                *best = Some(hit);
+                updated = true;
             }
         }
     }
