@@ -27,6 +27,7 @@ pub struct Camera {
     sandwich: PerspectiveSandwich,
     /// `cscθ · tan(φ/2)`: the half-height of the image on the plane S at distance `cscθ`.
     image_half_height: f64,
+    sin_theta: f64,
     /// The inverse sandwich applied to the image point of raster position (0, 0) …
     corner_direction: DVec3,
     /// … and to the image-plane steps of one pixel right and one pixel down (it is linear).
@@ -56,6 +57,7 @@ impl Camera {
             up: orientation.rotate(DVec3::Y),
             sandwich: PerspectiveSandwich::new(position, normal, theta),
             image_half_height: (fov_y / 2.0).tan() / theta.sin(),
+            sin_theta: theta.sin(),
             corner_direction: DVec3::ZERO,
             step_x: DVec3::ZERO,
             step_y: DVec3::ZERO,
@@ -105,7 +107,7 @@ impl Camera {
 
     /// `sinθ`, the factor between mass (= ray parameter) and planar depth.
     pub fn sin_theta(&self) -> f64 {
-        self.theta.sin()
+        self.sin_theta
     }
 
     /// Planar view depth from a mass or ray parameter: `d = m / sinθ = t / sinθ` (MATH.md).

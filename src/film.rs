@@ -96,15 +96,28 @@ impl Film {
                 samples
             })
             .collect();
-        let mut samples = vec![Sample::MISS; width as usize * height as usize];
-        for (tile, pixels) in tiles.iter().zip(&rendered) {
-            let tile_width = (tile.x1 - tile.x0) as usize;
-            for (row, chunk) in pixels.chunks(tile_width).enumerate() {
-                let start = (tile.y0 as usize + row) * width as usize + tile.x0 as usize;
-                samples[start..start + tile_width].copy_from_slice(chunk);
+        let pixels = width as usize * height as usize;
+        let mut film = Self {
+            width,
+            height,
+            r: vec![0.0; pixels],
+            g: vec![0.0; pixels],
+            b: vec![0.0; pixels],
+            a: vec![0.0; pixels],
+            z: vec![0.0; pixels],
+        };
+        for (tile, samples) in tiles.iter().zip(&rendered) {
+            for ((i, j), sample) in tile.pixels().zip(samples) {
+                film.set(j as usize * width as usize + i as usize, sample);
             }
         }
-        Self::from_samples(width, height, &samples)
+        film
+    }
+
+    fn set(&mut self, index: usize, sample: &Sample) {
+        [self.r[index], self.g[index], self.b[index]] = sample.rgb;
+        self.a[index] = sample.alpha;
+        self.z[index] = sample.depth;
     }
 
     /// A film of the given size from its pixels in row-major order.
