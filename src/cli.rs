@@ -433,32 +433,33 @@ fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
     let outputs = resolve_outputs(args, default_name)?;
     let (scene, load_ms) = load(&args.input)?;
     let image = make_image(&scene, method, args.input.quiet);
-    let film = &image.film;
+    let film = image.film;
+    let (width, height, covered_pixels) = (film.width, film.height, film.covered_pixels());
 
     let start = Instant::now();
-    film.write_exr(&outputs.exr)?;
     if let Some(png) = &outputs.png {
         film.write_png(png)?;
     }
     if let Some(depth_png) = &args.depth_png {
         film.write_depth_png(depth_png)?;
     }
+    film.write_exr(&outputs.exr)?;
     let write_ms = milliseconds(start);
 
-    let pixels = f64::from(film.width) * f64::from(film.height);
+    let pixels = f64::from(width) * f64::from(height);
     let stats = Stats {
         triangles: scene.instanced_triangle_count(),
         mesh_triangles: scene.meshes.iter().map(|m| m.triangles.len()).sum(),
         instances: scene.instances.len(),
-        width: film.width,
-        height: film.height,
+        width,
+        height,
         load_ms,
         build_ms: image.build_ms,
         trace_ms: image.trace_ms,
         raster_ms: (method == Method::Rasterize).then_some(image.trace_ms),
         write_ms,
         mrays_per_s: pixels / (image.trace_ms * 1e3).max(1e-9),
-        covered_pixels: film.covered_pixels(),
+        covered_pixels,
         bvh_bytes: image.bvh_bytes,
     };
     if !args.input.quiet {

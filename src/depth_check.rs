@@ -149,13 +149,13 @@ pub fn write_diff_exr(ray: &Film, raster: &Film, path: &Path) -> Result<()> {
         path,
         ray.width,
         ray.height,
-        &[
-            ("ray.Z", &ray.z),
-            ("raster.Z", &raster.z),
-            ("ray.A", &ray.a),
-            ("raster.A", &raster.a),
-            ("diff.Z", &diff),
-            ("rel", &rel),
+        vec![
+            ("ray.Z", ray.z.clone()),
+            ("raster.Z", raster.z.clone()),
+            ("ray.A", ray.a.clone()),
+            ("raster.A", raster.a.clone()),
+            ("diff.Z", diff),
+            ("rel", rel),
         ],
     )
 }

@@ -139,18 +139,19 @@ impl Film {
         self.a.iter().filter(|&&a| a > 0.0).count()
     }
 
-    /// Writes `R, G, B, A, Z` as uncompressed 32-bit float OpenEXR, atomically.
-    pub fn write_exr(&self, path: &Path) -> Result<()> {
+    /// Writes `R, G, B, A, Z` as uncompressed 32-bit float OpenEXR, atomically; the channels move
+    /// into the encoder without a copy.
+    pub fn write_exr(self, path: &Path) -> Result<()> {
         write_exr_channels(
             path,
             self.width,
             self.height,
-            &[
-                ("R", &self.r),
-                ("G", &self.g),
-                ("B", &self.b),
-                ("A", &self.a),
-                ("Z", &self.z),
+            vec![
+                ("R", self.r),
+                ("G", self.g),
+                ("B", self.b),
+                ("A", self.a),
+                ("Z", self.z),
             ],
         )
     }
@@ -204,12 +205,12 @@ pub fn write_exr_channels(
     path: &Path,
     width: u32,
     height: u32,
-    channels: &[(&str, &Vec<f32>)],
+    channels: Vec<(&str, Vec<f32>)>,
 ) -> Result<()> {
     use exr::prelude::*;
     let list = channels
-        .iter()
-        .map(|(name, data)| AnyChannel::new(*name, FlatSamples::F32((*data).clone())))
+        .into_iter()
+        .map(|(name, data)| AnyChannel::new(name, FlatSamples::F32(data)))
         .collect::<Vec<_>>();
     let mut attributes = LayerAttributes::default();
     attributes.software_name = Some(Text::from("quatrace"));
