@@ -304,3 +304,60 @@ fn raster_is_bit_identical_at_any_thread_count() {
     }
     assert!(files.iter().all(|f| *f == files[0]));
 }
+
+#[test]
+fn bench_reports_every_measurement() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes_dir().join("obj_mesh.toml");
+    let out = quatrace(
+        dir.path(),
+        &[
+            "bench",
+            "--scene",
+            "sphere-10k",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--width",
+            "64",
+            "--height",
+            "36",
+            "--repeat",
+            "1",
+            "--json",
+            "b.json",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        table.contains("sphere-10k") && table.contains("Mrays/s"),
+        "{table}"
+    );
+    let rows: serde_json::Value =
+        serde_json::from_slice(&fs::read(dir.path().join("b.json")).unwrap()).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 2);
+    for key in [
+        "load_ms",
+        "build_ms",
+        "build_mtris_per_s",
+        "trace_ms",
+        "mrays_per_s",
+        "raster_ms",
+        "raster_mtris_per_s",
+        "bytes_per_triangle",
+        "peak_rss_mib",
+    ] {
+        assert!(
+            rows[0][key].as_f64().is_some_and(|v| v > 0.0),
+            "{key} in {}",
+            rows[0]
+        );
+    }
+    assert_eq!(rows[1]["triangles"], 4 * 8);
+    let bad = quatrace(dir.path(), &["bench", "--scene", "no-such-scene"]);
+    assert_eq!(bad.status.code(), Some(2));
+}
