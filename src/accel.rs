@@ -267,10 +267,11 @@ impl Accel {
                 transform: inst.transform,
             })
             .collect();
+        let mesh_bounds: Vec<(DVec3, DVec3)> = scene.meshes.par_iter().map(Mesh::bounds).collect();
         let bounds: Vec<Aabb> = scene
             .instances
             .iter()
-            .map(|inst| world_bounds(&scene.meshes[inst.mesh], &inst.transform))
+            .map(|inst| world_bounds(mesh_bounds[inst.mesh], &inst.transform))
             .collect();
         let tlas = if bounds.is_empty() {
             CwBvh::default()
@@ -359,21 +360,8 @@ impl Accel {
 
 /// Conservative world bounds of an instance: the 8 transformed corners of the mesh's local box,
 /// computed in `f64` and widened by a relative margin before rounding to `f32`.
-fn world_bounds(mesh: &Mesh, transform: &InstanceTransform) -> Aabb {
-    let (lo, hi) = mesh.bounds();
-    let mut min = DVec3::splat(f64::INFINITY);
-    let mut max = DVec3::splat(f64::NEG_INFINITY);
-    for corner in 0..8 {
-        let pick = |bit: usize, l: f64, h: f64| if corner & bit != 0 { h } else { l };
-        let local = DVec3::new(
-            pick(1, lo.x, hi.x),
-            pick(2, lo.y, hi.y),
-            pick(4, lo.z, hi.z),
-        );
-        let world = transform.world_from_local_point(local);
-        min = min.min(world);
-        max = max.max(world);
-    }
+fn world_bounds((lo, hi): (DVec3, DVec3), transform: &InstanceTransform) -> Aabb {
+    let (min, max) = transform.world_from_local_box(lo, hi);
     let margin = (max - min)
         .max_element()
         .max(min.abs().max(max.abs()).max_element())

@@ -44,6 +44,19 @@ impl InstanceTransform {
         self.rotation.rotate_inverse(d) / self.scale
     }
 
+    /// The world box `(min, max)` holding a local box: the bounds of its 8 transformed corners
+    /// (the image of a box is a parallelepiped, whose extreme points are those corners).
+    pub fn world_from_local_box(&self, lo: DVec3, hi: DVec3) -> (DVec3, DVec3) {
+        (0..8).fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(min, max), corner| {
+                let pick = glam::BVec3::new(corner & 1 != 0, corner & 2 != 0, corner & 4 != 0);
+                let world = self.world_from_local_point(DVec3::select(pick, hi, lo));
+                (min.min(world), max.max(world))
+            },
+        )
+    }
+
     /// A surface normal out of instance space: `q (S⁻¹ ⊙ n) q*` (the inverse transpose), unit length.
     pub fn world_from_local_normal(&self, n: DVec3) -> DVec3 {
         self.rotation.rotate(n / self.scale).normalize_or_zero()

@@ -502,10 +502,11 @@ fn instances(
         .enumerate()
         .map(|(i, m)| (m.name.as_str(), i))
         .collect();
+    let bounds: Vec<(DVec3, DVec3)> = meshes.iter().map(Mesh::bounds).collect();
     specs
         .into_iter()
         .enumerate()
-        .map(|(i, spec)| instance(cx, i, spec, &index, meshes))
+        .map(|(i, spec)| instance(cx, i, spec, &index, &bounds))
         .collect()
 }
 
@@ -514,7 +515,7 @@ fn instance(
     i: usize,
     spec: InstanceSpec,
     index: &HashMap<&str, usize>,
-    meshes: &[Mesh],
+    mesh_bounds: &[(DVec3, DVec3)],
 ) -> Result<Instance, SceneError> {
     let prefix = format!("instance[{i}]");
     let field = |name: &str| format!("{prefix}.{name}");
@@ -573,7 +574,8 @@ fn instance(
         transform,
         color,
     };
-    let (lo, hi) = super::world_bounds(meshes, std::slice::from_ref(&placed));
+    let (lo, hi) = mesh_bounds[mesh];
+    let (lo, hi) = placed.transform.world_from_local_box(lo, hi);
     if lo.abs().max(hi.abs()).max_element() > MAX_COORDINATE {
         return Err(cx.error(
             &prefix,
