@@ -196,6 +196,36 @@ impl Packet {
     }
 }
 
+/// The packet's rays carried into the space of the instance being visited, made on first use:
+/// a stamp per ray tells whether its entry belongs to the current visit, so nothing is cleared.
+struct LocalRays {
+    rays: Vec<Option<PreparedRay>>,
+    stamps: Vec<u32>,
+    visit: u32,
+}
+
+impl LocalRays {
+    fn new(count: usize) -> Self {
+        Self {
+            rays: vec![None; count],
+            stamps: vec![0; count],
+            visit: 0,
+        }
+    }
+
+    fn next_instance(&mut self) {
+        self.visit += 1;
+    }
+
+    fn get(&mut self, k: usize, make: impl FnOnce() -> PreparedRay) -> &PreparedRay {
+        if self.stamps[k] != self.visit {
+            self.rays[k] = None;
+            self.stamps[k] = self.visit;
+        }
+        self.rays[k].get_or_insert_with(make)
+    }
+}
+
 /// A child box of a CwBvh node in `f64`, widened by one quantum on each side.
 fn child_box(bvh: &CwBvh, node: usize, child: usize) -> (DVec3, DVec3) {
     let node = &bvh.nodes[node];
@@ -282,11 +312,14 @@ impl Accel {
             nearest_t: f64::INFINITY,
         });
         let bounds = Bounds::new(camera, block);
+        let mut local_rays = LocalRays::new(block.len());
         traverse(&self.tlas, &bounds, &packet, |first, count| {
             for slot in first..first + count {
                 let instance = self.tlas.primitive_indices[slot];
                 let entry = &self.instances[instance as usize];
-                self.trace_instance(&packet, entry, instance, &bounds.to_local(&entry.transform));
+                let local = bounds.to_local(&entry.transform);
+                local_rays.next_instance();
+                self.trace_instance(&packet, entry, instance, &local, &mut local_rays);
             }
         });
         packet.into_inner()
@@ -298,15 +331,14 @@ impl Accel {
         entry: &InstanceEntry,
         instance: u32,
         bounds: &Bounds,
+        local_rays: &mut LocalRays,
     ) {
         let blas = &self.blases[entry.blas];
-        let mut local_rays: Vec<Option<PreparedRay>> = vec![None; packet.borrow().tile.len()];
         traverse(&blas.bvh, bounds, packet, |first, count| {
             let packet = &mut *packet.borrow_mut();
             let mut updated = false;
             for slot in first..first + count {
-                updated |=
-                    test_triangle(blas, slot, instance, entry, bounds, packet, &mut local_rays);
+                updated |= test_triangle(blas, slot, instance, entry, bounds, packet, local_rays);
             }
             if updated {
                 packet.update_nearest_t();
@@ -324,7 +356,7 @@ fn test_triangle(
     entry: &InstanceEntry,
     bounds: &Bounds,
     packet: &mut Packet,
-    local_rays: &mut [Option<PreparedRay>],
+    local_rays: &mut LocalRays,
 ) -> bool {
     let triangle = &blas.triangles[slot];
     let vertices = triangle.map(|v| v.as_dvec3());
@@ -334,7 +366,7 @@ fn test_triangle(
     let mut updated = false;
     for (i, j) in pixels.pixels() {
         let k = packet.index(i, j);
-        let ray = local_rays[k].get_or_insert_with(|| {
+        let ray = local_rays.get(k, || {
             entry.local_ray(&WorldRay {
                 origin: packet.origin,
                 direction: packet.directions[k],
