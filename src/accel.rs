@@ -6,8 +6,8 @@
 //! BVH's shape or traversal order: a brute-force loop over all triangles gives the identical hit.
 
 mod coherent;
-pub mod traversal;
-pub mod triangle;
+mod traversal;
+mod triangle;
 
 use crate::scene::{Mesh, Scene};
 use crate::transform::InstanceTransform;
