@@ -14,9 +14,12 @@ use crate::transform::InstanceTransform;
 use glam::{DVec3, Vec2, Vec3, Vec3A};
 use obvhs::{
     aabb::Aabb,
+    bvh2::reinsertion::ReinsertionOptimizer,
     cwbvh::builder::{build_cwbvh, build_cwbvh_from_tris},
+    cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh,
     cwbvh::node::CwBvhNode,
     cwbvh::CwBvh,
+    ploc::PlocBuilder,
     triangle::Triangle,
     BvhBuildParams,
 };
@@ -109,6 +112,80 @@ fn is_degenerate(vertices: &[Vec3; 3]) -> bool {
     (b - a).cross(c - a) == DVec3::ZERO
 }
 
+/// More triangles than this with one identical bounding box make obvhs's PLOC builder quadratic:
+/// all its merge costs tie, so each pass merges a single pair (50 000 such triangles: 8.8 s).
+const MAX_TIED_BOXES: usize = 32;
+
+/// The CwBvh of a mesh's triangles. When many share one bounding box, the build order is found
+/// on boxes shifted by tiny distinct offsets (which breaks PLOC's ties) and every node is then
+/// refitted to the true boxes, so the tree is as valid as a normal build.
+fn build_triangle_bvh(tris: &[Triangle], params: BvhBuildParams) -> CwBvh {
+    if tris.is_empty() {
+        return CwBvh::default();
+    }
+    if largest_tied_box_group(tris) <= MAX_TIED_BOXES {
+        return build_cwbvh_from_tris(tris, params, &mut Duration::default());
+    }
+    let shifted: Vec<Aabb> = tris
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let b = t.aabb();
+            let size = (b.max - b.min).max_element().max(f32::MIN_POSITIVE);
+            let offset = tie_breaking_offset(i as u64) * (1e-3 * size);
+            Aabb::new(b.min + offset, b.max + offset)
+        })
+        .collect();
+    let indices = (0..tris.len() as u32).collect();
+    let mut bvh2 = PlocBuilder::with_capacity(tris.len()).build(
+        params.ploc_search_distance,
+        &shifted,
+        indices,
+        params.sort_precision,
+        params.search_depth_threshold,
+    );
+    bvh2.init_primitives_to_nodes_if_uninit();
+    for (i, t) in tris.iter().enumerate() {
+        let leaf = bvh2.primitives_to_nodes[i] as usize;
+        bvh2.nodes[leaf].set_aabb(t.aabb());
+    }
+    bvh2.refit_all();
+    ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
+    bvh2_to_cwbvh(&bvh2, params.max_prims_per_leaf.clamp(1, 3), true, false)
+}
+
+/// A deterministic pseudo-random vector in [−1, 1]³ for index `i` (SplitMix64 bits).
+fn tie_breaking_offset(i: u64) -> Vec3A {
+    let mut z = i
+        .wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        .wrapping_add(0x6a09_e667_f3bc_c909);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^= z >> 31;
+    let unit = |bits: u64| (bits & 0xffff) as f32 / 32767.5 - 1.0;
+    Vec3A::new(unit(z), unit(z >> 16), unit(z >> 32))
+}
+
+/// The largest number of triangles sharing one bounding box (by a hash of its bits).
+fn largest_tied_box_group(tris: &[Triangle]) -> usize {
+    use rayon::prelude::*;
+    use std::hash::{BuildHasher, BuildHasherDefault};
+    let hasher = BuildHasherDefault::<KeyHasher>::default();
+    let mut hashes: Vec<u64> = tris
+        .par_iter()
+        .map(|t| {
+            let b = t.aabb();
+            hasher.hash_one([b.min.to_array(), b.max.to_array()].map(|v| v.map(f32::to_bits)))
+        })
+        .collect();
+    hashes.par_sort_unstable();
+    hashes
+        .chunk_by(|a, b| a == b)
+        .map(<[u64]>::len)
+        .max()
+        .unwrap_or(0)
+}
+
 /// A cheap screen for repeated triangles: sort a 64-bit hash of each triangle's position key and
 /// look for equal neighbours (the exact check then runs only when one is found).
 fn may_have_duplicates(mesh: &Mesh) -> bool {
@@ -150,11 +227,7 @@ impl Blas {
                 tris.push(Triangle { v0, v1, v2 });
             }
         }
-        let bvh = if tris.is_empty() {
-            CwBvh::default()
-        } else {
-            build_cwbvh_from_tris(&tris, params, &mut Duration::default())
-        };
+        let bvh = build_triangle_bvh(&tris, params);
         let order = bvh.primitive_indices.iter().map(|&p| p as usize);
         let triangles = order
             .clone()

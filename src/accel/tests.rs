@@ -507,3 +507,43 @@ fn negative_zero_direction_components_do_not_cull() {
         assert_eq!(hit, accel.intersect_brute_force(&ray));
     }
 }
+
+/// Thousands of distinct triangles with one identical bounding box (obvhs's PLOC would tie on
+/// every merge and go quadratic) are built on tie-broken boxes and refitted: hits equal brute force.
+#[test]
+fn triangles_sharing_one_bounding_box_build_a_valid_bvh() {
+    let mut rng = rng();
+    let mut positions = Vec::new();
+    for _ in 0..3000 {
+        let (r, q): (f32, f32) = (rng.random_range(0.0..1.0), rng.random_range(0.0..1.0));
+        positions.extend([Vec3::ZERO, Vec3::new(1.0, r, 0.0), Vec3::new(q, 1.0, 1.0)]);
+    }
+    let triangles: Vec<[u32; 3]> = (0..3000u32)
+        .map(|i| [3 * i, 3 * i + 1, 3 * i + 2])
+        .collect();
+    let tied = mesh("tied", (positions, triangles));
+    let scene = scene_of(
+        vec![tied],
+        vec![Instance {
+            mesh: 0,
+            transform: InstanceTransform::default(),
+            color: None,
+        }],
+    );
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    let tris: Vec<Triangle> = accel.blases[0]
+        .triangles
+        .iter()
+        .map(|&[v0, v1, v2]| Triangle { v0, v1, v2 })
+        .collect();
+    assert!(largest_tied_box_group(&tris) > MAX_TIED_BOXES);
+    let rays = random_rays(&scene, 400, &mut rng);
+    let hits = rays
+        .iter()
+        .filter(|r| accel.intersect_brute_force(r).is_some())
+        .count();
+    assert!(hits > 100, "{hits} of the rays hit");
+    for ray in &rays {
+        assert_eq!(accel.intersect(ray), accel.intersect_brute_force(ray));
+    }
+}
