@@ -21,7 +21,7 @@ use obvhs::{
     cwbvh::CwBvh,
     ploc::PlocBuilder,
     triangle::Triangle,
-    BvhBuildParams,
+    Boundable, BvhBuildParams,
 };
 use std::cell::Cell;
 use std::collections::HashSet;
@@ -116,17 +116,21 @@ fn is_degenerate(vertices: &[Vec3; 3]) -> bool {
 /// all its merge costs tie, so each pass merges a single pair (50 000 such triangles: 8.8 s).
 const MAX_TIED_BOXES: usize = 32;
 
-/// The CwBvh of a mesh's triangles. When many share one bounding box, the build order is found
-/// on boxes shifted by tiny distinct offsets (which breaks PLOC's ties) and every node is then
-/// refitted to the true boxes, so the tree is as valid as a normal build.
-fn build_triangle_bvh(tris: &[Triangle], params: BvhBuildParams) -> CwBvh {
-    if tris.is_empty() {
+/// The CwBvh of some primitives, normally by `build`. When many share one bounding box, the build
+/// order is found on boxes shifted by tiny distinct offsets (which breaks PLOC's ties) and every
+/// node is then refitted to the true boxes, so the tree is as valid as a normal build.
+fn build_bvh<T: Boundable>(
+    prims: &[T],
+    params: BvhBuildParams,
+    build: impl FnOnce(&[T]) -> CwBvh,
+) -> CwBvh {
+    if prims.is_empty() {
         return CwBvh::default();
     }
-    if largest_tied_box_group(tris) <= MAX_TIED_BOXES {
-        return build_cwbvh_from_tris(tris, params, &mut Duration::default());
+    if largest_tied_box_group(prims) <= MAX_TIED_BOXES {
+        return build(prims);
     }
-    let shifted: Vec<Aabb> = tris
+    let shifted: Vec<Aabb> = prims
         .iter()
         .enumerate()
         .map(|(i, t)| {
@@ -136,8 +140,8 @@ fn build_triangle_bvh(tris: &[Triangle], params: BvhBuildParams) -> CwBvh {
             Aabb::new(b.min + offset, b.max + offset)
         })
         .collect();
-    let indices = (0..tris.len() as u32).collect();
-    let mut bvh2 = PlocBuilder::with_capacity(tris.len()).build(
+    let indices = (0..prims.len() as u32).collect();
+    let mut bvh2 = PlocBuilder::with_capacity(prims.len()).build(
         params.ploc_search_distance,
         &shifted,
         indices,
@@ -145,9 +149,9 @@ fn build_triangle_bvh(tris: &[Triangle], params: BvhBuildParams) -> CwBvh {
         params.search_depth_threshold,
     );
     bvh2.init_primitives_to_nodes_if_uninit();
-    for (i, t) in tris.iter().enumerate() {
+    for (i, p) in prims.iter().enumerate() {
         let leaf = bvh2.primitives_to_nodes[i] as usize;
-        bvh2.nodes[leaf].set_aabb(t.aabb());
+        bvh2.nodes[leaf].set_aabb(p.aabb());
     }
     bvh2.refit_all();
     ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
@@ -166,15 +170,15 @@ fn tie_breaking_offset(i: u64) -> Vec3A {
     Vec3A::new(unit(z), unit(z >> 16), unit(z >> 32))
 }
 
-/// The largest number of triangles sharing one bounding box (by a hash of its bits).
-fn largest_tied_box_group(tris: &[Triangle]) -> usize {
+/// The largest number of primitives sharing one bounding box (by a hash of its bits).
+fn largest_tied_box_group<T: Boundable>(prims: &[T]) -> usize {
     use rayon::prelude::*;
     use std::hash::{BuildHasher, BuildHasherDefault};
     let hasher = BuildHasherDefault::<KeyHasher>::default();
-    let mut hashes: Vec<u64> = tris
+    let mut hashes: Vec<u64> = prims
         .par_iter()
-        .map(|t| {
-            let b = t.aabb();
+        .map(|p| {
+            let b = p.aabb();
             hasher.hash_one([b.min.to_array(), b.max.to_array()].map(|v| v.map(f32::to_bits)))
         })
         .collect();
@@ -227,7 +231,9 @@ impl Blas {
                 tris.push(Triangle { v0, v1, v2 });
             }
         }
-        let bvh = build_triangle_bvh(&tris, params);
+        let bvh = build_bvh(&tris, params, |tris| {
+            build_cwbvh_from_tris(tris, params, &mut Duration::default())
+        });
         let order = bvh.primitive_indices.iter().map(|&p| p as usize);
         let triangles = order
             .clone()
@@ -346,11 +352,9 @@ impl Accel {
             .iter()
             .map(|inst| world_bounds(mesh_bounds[inst.mesh], &inst.transform))
             .collect();
-        let tlas = if bounds.is_empty() {
-            CwBvh::default()
-        } else {
-            build_cwbvh(&bounds, params, &mut Duration::default())
-        };
+        let tlas = build_bvh(&bounds, params, |bounds| {
+            build_cwbvh(bounds, params, &mut Duration::default())
+        });
         Self {
             blases,
             instances,

@@ -547,3 +547,30 @@ fn triangles_sharing_one_bounding_box_build_a_valid_bvh() {
         assert_eq!(accel.intersect(ray), accel.intersect_brute_force(ray));
     }
 }
+
+/// The same for the TLAS: thousands of instances placed identically (and a few elsewhere).
+#[test]
+fn identically_placed_instances_build_a_valid_tlas() {
+    let mut rng = rng();
+    let cube = mesh("cube", crate::scene::builtin::cube());
+    let instances = (0..2000)
+        .map(|i| Instance {
+            mesh: 0,
+            transform: InstanceTransform {
+                translation: if i % 500 == 7 {
+                    DVec3::new(3.0, 0.0, 0.0)
+                } else {
+                    DVec3::ZERO
+                },
+                ..Default::default()
+            },
+            color: None,
+        })
+        .collect();
+    let scene = scene_of(vec![cube], instances);
+    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    let rays = random_rays(&scene, 200, &mut rng);
+    for ray in &rays {
+        assert_eq!(accel.intersect(ray), accel.intersect_brute_force(ray));
+    }
+}
