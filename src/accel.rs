@@ -30,6 +30,26 @@ use std::time::Duration;
 use traversal::{intersect_node, octant_inv4, traverse, TraversalStack};
 use triangle::PreparedRay;
 
+/// BVH build quality: a trade of build time against trace time (both measured by `quatrace bench`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+pub enum BvhQuality {
+    /// obvhs's `very_fast_build`: PLOC with the smallest search radius, light reinsertion.
+    #[default]
+    Fast,
+    /// obvhs's `medium_build`: wider PLOC search and more reinsertion.
+    High,
+}
+
+impl BvhQuality {
+    /// The obvhs build parameters of this quality.
+    pub fn params(self) -> BvhBuildParams {
+        match self {
+            Self::Fast => BvhBuildParams::very_fast_build(),
+            Self::High => BvhBuildParams::medium_build(),
+        }
+    }
+}
+
 /// Hits with a ray parameter (= mass) below this are ignored: the ray tracer's near plane in mass.
 /// The node test clips at the same value.
 pub const NEAR_MASS: f32 = 1e-4;

@@ -1,7 +1,7 @@
 //! `quatrace bench`: procedural benchmark scenes (no large files in git) and the measurements the
 //! command reports — load, BVH build, primary-ray trace, raster, memory.
 
-use crate::accel::Accel;
+use crate::accel::{Accel, BvhQuality};
 use crate::camera::{look_at_orientation, Camera};
 use crate::quat::Quaternion;
 use crate::raster::rasterize;
@@ -10,7 +10,6 @@ use crate::scene::{builtin, Instance, Mesh, Scene};
 use crate::transform::InstanceTransform;
 use glam::{DVec3, Vec3};
 use indicatif::ProgressBar;
-use obvhs::BvhBuildParams;
 use std::time::Instant;
 
 /// The built-in benchmark scenes, by name.
@@ -144,6 +143,7 @@ pub fn scene(name: &str, width: u32, height: u32) -> Option<Scene> {
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Measurement {
     pub scene: String,
+    pub bvh: BvhQuality,
     pub triangles: usize,
     pub unique_triangles: usize,
     pub instances: usize,
@@ -188,11 +188,17 @@ pub fn peak_rss_mib() -> f64 {
 
 /// Measures one scene: `load_ms` is how long it took to make or load it; the trace and raster
 /// times are medians of `repeat` frames after a warm-up frame.
-pub fn measure(name: &str, scene: &Scene, load_ms: f64, repeat: usize) -> Measurement {
+pub fn measure(
+    name: &str,
+    scene: &Scene,
+    load_ms: f64,
+    repeat: usize,
+    bvh: BvhQuality,
+) -> Measurement {
     let triangles = scene.instanced_triangle_count();
     let unique_triangles: usize = scene.meshes.iter().map(|m| m.triangles.len()).sum();
     let start = Instant::now();
-    let accel = Accel::build(scene, BvhBuildParams::very_fast_build());
+    let accel = Accel::build(scene, bvh.params());
     let build_ms = start.elapsed().as_secs_f64() * 1e3;
     let hidden = ProgressBar::hidden();
     let trace_ms = median_ms(repeat, || {
@@ -204,6 +210,7 @@ pub fn measure(name: &str, scene: &Scene, load_ms: f64, repeat: usize) -> Measur
     let pixels = f64::from(scene.camera.width) * f64::from(scene.camera.height);
     Measurement {
         scene: name.to_string(),
+        bvh,
         triangles,
         unique_triangles,
         instances: scene.instances.len(),

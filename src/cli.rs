@@ -2,7 +2,7 @@
 //! starts, then the command runs. Exit codes: 0 success, 2 bad usage, 3 depth-check disagreement,
 //! 1 any other failure.
 
-use crate::accel::Accel;
+use crate::accel::{Accel, BvhQuality};
 use crate::depth_check::{
     compare, write_diff_exr, write_heatmap, Comparison, DEFAULT_COVERAGE_TOL, DEFAULT_REL_TOL,
 };
@@ -13,7 +13,6 @@ use crate::scene::{Scene, MAX_IMAGE_SIDE};
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use obvhs::BvhBuildParams;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -91,6 +90,10 @@ struct BenchArgs {
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..=1000))]
     repeat: u16,
 
+    /// BVH build quality to measure.
+    #[arg(long, value_enum, default_value_t = BvhQuality::Fast)]
+    bvh: BvhQuality,
+
     /// Write the measurements as JSON.
     #[arg(long, value_name = "F.json")]
     json: Option<PathBuf>,
@@ -118,6 +121,11 @@ struct SceneArgs {
     /// No progress bar and no summary line (warnings and errors are still printed).
     #[arg(short, long)]
     quiet: bool,
+
+    /// BVH build quality for the ray tracer: fast builds quicker, high may trace quicker (see
+    /// `quatrace bench --bvh`). The image is the same either way.
+    #[arg(long, value_enum, default_value_t = BvhQuality::Fast)]
+    bvh: BvhQuality,
 }
 
 #[derive(Debug, clap::Args)]
@@ -369,11 +377,12 @@ fn progress_bar(quiet: bool, what: &str) -> ProgressBar {
     )
 }
 
-fn make_image(scene: &Scene, method: Method, quiet: bool) -> Image {
+fn make_image(scene: &Scene, method: Method, input: &SceneArgs) -> Image {
+    let quiet = input.quiet;
     match method {
         Method::RayTrace => {
             let start = Instant::now();
-            let accel = Accel::build(scene, BvhBuildParams::very_fast_build());
+            let accel = Accel::build(scene, input.bvh.params());
             let build_ms = milliseconds(start);
             for warning in accel.warnings(scene) {
                 eprintln!("warning: {warning}");
@@ -432,7 +441,7 @@ fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
     };
     let outputs = resolve_outputs(args, default_name)?;
     let (scene, load_ms) = load(&args.input)?;
-    let image = make_image(&scene, method, args.input.quiet);
+    let image = make_image(&scene, method, &args.input);
     let film = image.film;
     let (width, height, covered_pixels) = (film.width, film.height, film.covered_pixels());
 
@@ -527,8 +536,8 @@ fn run_check(args: &CheckArgs) -> Result<()> {
         args.input.scene.as_deref(),
     )?;
     let (scene, _) = load(&args.input)?;
-    let ray = make_image(&scene, Method::RayTrace, args.input.quiet);
-    let raster = make_image(&scene, Method::Rasterize, args.input.quiet);
+    let ray = make_image(&scene, Method::RayTrace, &args.input);
+    let raster = make_image(&scene, Method::Rasterize, &args.input);
     let comparison = compare(&ray.film, &raster.film);
     let pass = comparison.passes(args.rel_tol, args.coverage_tol);
     println!("{}", comparison.report(args.rel_tol, args.coverage_tol));
@@ -589,6 +598,7 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
             &scene,
             load_ms,
             usize::from(args.repeat),
+            args.bvh,
         ));
     }
     print!("{}", crate::bench::table(&rows));

@@ -361,3 +361,25 @@ fn bench_reports_every_measurement() {
     let bad = quatrace(dir.path(), &["bench", "--scene", "no-such-scene"]);
     assert_eq!(bad.status.code(), Some(2));
 }
+
+/// The image does not depend on BVH quality: `--bvh fast` and `--bvh high` give identical files.
+#[test]
+fn bvh_quality_changes_no_pixel() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes_dir().join("many_instances.toml");
+    let scene = scene.to_str().unwrap();
+    for quality in ["fast", "high"] {
+        let out = format!("{quality}.exr");
+        quatrace_ok(
+            dir.path(),
+            &[
+                "render", scene, "-o", &out, "--bvh", quality, "-q", "--width", "160", "--height",
+                "100",
+            ],
+        );
+    }
+    assert_eq!(
+        fs::read(dir.path().join("fast.exr")).unwrap(),
+        fs::read(dir.path().join("high.exr")).unwrap()
+    );
+}
