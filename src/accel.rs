@@ -9,6 +9,13 @@ mod coherent;
 mod traversal;
 mod triangle;
 
+/// The hot kernels, public for the benchmarks: the watertight ray/triangle test with its per-ray
+/// set-up, and the conservative ray/child-box test of a CWBVH node.
+pub mod kernels {
+    pub use super::traversal::{intersect_node, octant_inv4};
+    pub use super::triangle::PreparedRay;
+}
+
 use crate::scene::{Mesh, Scene};
 use crate::transform::InstanceTransform;
 use glam::{DVec3, Vec2, Vec3, Vec3A};

@@ -22,7 +22,7 @@ const QUANTIZATION_SLACK: f32 = 1e-3;
 /// error so that a ray touching a box is never culled (Ize, "Robust BVH Ray Traversal", JCGT 2013,
 /// makes the same argument for uncompressed boxes). Returns obvhs's hit mask.
 #[inline(always)]
-pub(super) fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+pub fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
     let mut hits = child_box_hits(node, ray);
     let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
     let mut hit_mask = 0;
@@ -166,7 +166,7 @@ fn highest_bit(value: u32) -> u32 {
 
 /// The octant of a direction, replicated into four bytes, as CWBVH child ordering expects.
 #[inline(always)]
-pub(super) fn octant_inv4(direction: Vec3A) -> u32 {
+pub fn octant_inv4(direction: Vec3A) -> u32 {
     let negative = (u32::from(direction.x < 0.0) << 2)
         | (u32::from(direction.y < 0.0) << 1)
         | u32::from(direction.z < 0.0);

@@ -11,8 +11,8 @@ const MIN_DIRECTION: f32 = 1e-20;
 
 /// A ray prepared for one space: obvhs's box-test form plus Woop's shear, as dot-product rows.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct PreparedRay {
-    pub(super) ray: Ray,
+pub struct PreparedRay {
+    pub ray: Ray,
     /// `e_kx − Sx·e_kz`: `A·shear_x = A[kx] − Sx·A[kz]` exactly (the other products are 0 or exact).
     shear_x: Vec3A,
     /// `e_ky − Sy·e_kz`.
@@ -39,7 +39,7 @@ fn axis(k: usize) -> Vec3A {
 }
 
 impl PreparedRay {
-    pub(super) fn new(origin64: DVec3, direction64: DVec3) -> Self {
+    pub fn new(origin64: DVec3, direction64: DVec3) -> Self {
         let origin = origin64.as_vec3a();
         let direction = direction64.as_vec3a();
         let inv_direction = safe_reciprocal(direction);
@@ -81,7 +81,7 @@ impl PreparedRay {
     /// into ray space, the 2D edge functions decide coverage, and an edge function that rounds to
     /// exactly zero is recomputed in `f64`. Returns `(t, b1, b2)` for `t` in `[NEAR_MASS, t_max]`.
     #[inline(always)]
-    pub(super) fn intersect(&self, tri: &[Vec3A; 3], t_max: f32) -> Option<(f32, Vec2)> {
+    pub fn intersect(&self, tri: &[Vec3A; 3], t_max: f32) -> Option<(f32, Vec2)> {
         let o = self.ray.origin;
         let (a, b, c) = (tri[0] - o, tri[1] - o, tri[2] - o);
         let (ax, ay) = (a.dot(self.shear_x), a.dot(self.shear_y));
