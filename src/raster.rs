@@ -5,6 +5,7 @@
 //! `d = m/sinθ`, the same quantity the ray tracer writes as `t/sinθ` (MATH.md).
 
 use crate::accel::NEAR_MASS;
+use crate::camera::Camera;
 use crate::film::{Film, Sample, Tile, TILE};
 use crate::quat::MassPoint;
 use crate::render::shade;
@@ -106,44 +107,64 @@ fn clip_to_near(triangle: [MassPoint; 3]) -> Vec<MassPoint> {
     polygon
 }
 
-/// Projects a clipped polygon and splits it into positively oriented screen triangles.
+/// The raster position and `1/m` of a mass-point in front of the near plane.
+fn screen_vertex(camera: &Camera, mp: &MassPoint) -> Option<ScreenVertex> {
+    if mp.mass < NEAR {
+        return None;
+    }
+    let (x, y) = camera.raster_from_mass_point(*mp)?;
+    Some(ScreenVertex {
+        x,
+        y,
+        inv_mass: 1.0 / mp.mass,
+    })
+}
+
+/// A screen triangle, positively oriented, unless it is edge-on or off the image.
+fn push_triangle(
+    camera: &Camera,
+    [a, mut b, mut c]: [ScreenVertex; 3],
+    instance: u32,
+    primitive: u32,
+    out: &mut Vec<ScreenTriangle>,
+) {
+    let area = orient(&a, &b, c.x, c.y);
+    if area == 0.0 || !area.is_finite() {
+        return;
+    }
+    if area < 0.0 {
+        std::mem::swap(&mut b, &mut c);
+    }
+    if let Some(bounds) = pixel_bounds(&[a, b, c], camera.width, camera.height) {
+        out.push(ScreenTriangle {
+            vertices: [a, b, c],
+            instance,
+            primitive,
+            bounds,
+        });
+    }
+}
+
+/// Projects a clipped polygon and splits it into a fan of screen triangles.
 fn screen_triangles(
-    scene: &Scene,
+    camera: &Camera,
     polygon: &[MassPoint],
     instance: u32,
     primitive: u32,
     out: &mut Vec<ScreenTriangle>,
 ) {
-    let camera = &scene.camera;
-    let project = |mp: &MassPoint| {
-        camera
-            .raster_from_mass_point(*mp)
-            .map(|(x, y)| ScreenVertex {
-                x,
-                y,
-                inv_mass: 1.0 / mp.mass,
-            })
-    };
+    let project = |mp: &MassPoint| screen_vertex(camera, mp);
     let Some(vertices) = polygon.iter().map(project).collect::<Option<Vec<_>>>() else {
         return;
     };
     for k in 1..vertices.len().saturating_sub(1) {
-        let (a, mut b, mut c) = (vertices[0], vertices[k], vertices[k + 1]);
-        let area = orient(&a, &b, c.x, c.y);
-        if area == 0.0 || !area.is_finite() {
-            continue;
-        }
-        if area < 0.0 {
-            std::mem::swap(&mut b, &mut c);
-        }
-        if let Some(bounds) = pixel_bounds(&[a, b, c], camera.width, camera.height) {
-            out.push(ScreenTriangle {
-                vertices: [a, b, c],
-                instance,
-                primitive,
-                bounds,
-            });
-        }
+        push_triangle(
+            camera,
+            [vertices[0], vertices[k], vertices[k + 1]],
+            instance,
+            primitive,
+            out,
+        );
     }
 }
 
@@ -190,32 +211,47 @@ fn row_span(v: &[ScreenVertex; 3], py: f64, first: u32, last: u32) -> Option<(u3
     (first_px <= last_px).then(|| (first_px as u32, last_px as u32))
 }
 
-/// Every instance's triangles, clipped and projected, in (instance, triangle) order.
+/// Triangles per parallel chunk of the set-up.
+const SETUP_CHUNK: usize = 4096;
+
+/// Every instance's triangles, clipped and projected, in (instance, triangle) order. Vertices
+/// are projected once each; a triangle wholly in front of the near plane takes them as they are,
+/// one that crosses it is clipped in mass first.
 fn setup(scene: &Scene) -> Vec<ScreenTriangle> {
     let camera = &scene.camera;
-    scene
-        .instances
-        .par_iter()
-        .enumerate()
-        .flat_map_iter(|(index, instance)| {
-            let mesh = &scene.meshes[instance.mesh];
-            let projected: Vec<MassPoint> = mesh
-                .positions
-                .iter()
-                .map(|p| camera.project(instance.transform.world_from_local_point(p.as_dvec3())))
-                .collect();
-            let mut out = Vec::new();
-            for (primitive, triangle) in mesh.triangles.iter().enumerate() {
-                let corners = triangle.map(|v| projected[v as usize]);
-                if corners.iter().all(|c| c.mass < NEAR) {
-                    continue;
+    let mut out = Vec::new();
+    for (index, instance) in scene.instances.iter().enumerate() {
+        let mesh = &scene.meshes[instance.mesh];
+        let project = |p: &glam::Vec3| {
+            camera.project(instance.transform.world_from_local_point(p.as_dvec3()))
+        };
+        let projected: Vec<MassPoint> = mesh.positions.par_iter().map(project).collect();
+        let screen: Vec<Option<ScreenVertex>> = projected
+            .par_iter()
+            .map(|mp| screen_vertex(camera, mp))
+            .collect();
+        let triangles: Vec<ScreenTriangle> = mesh
+            .triangles
+            .par_chunks(SETUP_CHUNK)
+            .enumerate()
+            .flat_map_iter(|(chunk, triangles)| {
+                let mut local = Vec::with_capacity(triangles.len());
+                for (k, triangle) in triangles.iter().enumerate() {
+                    let primitive = (chunk * SETUP_CHUNK + k) as u32;
+                    let corners = triangle.map(|v| v as usize);
+                    if let [Some(a), Some(b), Some(c)] = corners.map(|v| screen[v]) {
+                        push_triangle(camera, [a, b, c], index as u32, primitive, &mut local);
+                    } else if corners.iter().any(|&v| projected[v].mass >= NEAR) {
+                        let polygon = clip_to_near(corners.map(|v| projected[v]));
+                        screen_triangles(camera, &polygon, index as u32, primitive, &mut local);
+                    }
                 }
-                let polygon = clip_to_near(corners);
-                screen_triangles(scene, &polygon, index as u32, primitive as u32, &mut out);
-            }
-            out.into_iter()
-        })
-        .collect()
+                local.into_iter()
+            })
+            .collect();
+        out.extend(triangles);
+    }
+    out
 }
 
 /// The nearest surface found so far at a pixel: mass, then (instance, primitive) to break ties
