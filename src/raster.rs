@@ -49,14 +49,43 @@ fn orient(a: &ScreenVertex, b: &ScreenVertex, px: f64, py: f64) -> f64 {
     (b.x - a.x) * (py - a.y) - (b.y - a.y) * (px - a.x)
 }
 
-/// The edge function of `a → b` at a point, always evaluated from the lesser endpoint of the pair
-/// so that the neighbour across the edge computes exactly the negated value.
-fn edge(a: &ScreenVertex, b: &ScreenVertex, px: f64, py: f64) -> f64 {
-    if a.position_order(b) == Ordering::Greater {
-        -orient(b, a, px, py)
-    } else {
-        orient(a, b, px, py)
+/// The edge `a → b` as its edge function will be evaluated: from the lesser endpoint of the pair,
+/// with the sign that restores the direction, so that the neighbour across the edge computes
+/// exactly the negated value.
+#[derive(Clone, Copy, Debug)]
+struct Edge {
+    from: ScreenVertex,
+    to: ScreenVertex,
+    sign: f64,
+}
+
+impl Edge {
+    fn new(a: &ScreenVertex, b: &ScreenVertex) -> Self {
+        if a.position_order(b) == Ordering::Greater {
+            Self {
+                from: *b,
+                to: *a,
+                sign: -1.0,
+            }
+        } else {
+            Self {
+                from: *a,
+                to: *b,
+                sign: 1.0,
+            }
+        }
     }
+
+    /// The edge function of `a → b` at a point.
+    fn at(&self, px: f64, py: f64) -> f64 {
+        self.sign * orient(&self.from, &self.to, px, py)
+    }
+}
+
+/// The edge function of `a → b` at a point (see [`Edge`]).
+#[cfg(test)]
+fn edge(a: &ScreenVertex, b: &ScreenVertex, px: f64, py: f64) -> f64 {
+    Edge::new(a, b).at(px, py)
 }
 
 /// Top-left rule for a positively oriented triangle in y-down raster space: a pixel centre exactly
@@ -310,6 +339,7 @@ fn rasterize_tile(
         let (i0, j0, i1, j1) = t.bounds;
         let [a, b, c] = &t.vertices;
         let owns = [owns_edge(b, c), owns_edge(c, a), owns_edge(a, b)];
+        let edges = [Edge::new(b, c), Edge::new(c, a), Edge::new(a, b)];
         for j in j0.max(tile.y0)..=j1.min(tile.y1 - 1) {
             let py = f64::from(j) + 0.5;
             let Some((first, last)) =
@@ -320,7 +350,7 @@ fn rasterize_tile(
             for i in first..=last {
                 let px = f64::from(i) + 0.5;
                 // Edge functions opposite a, b, c: the unnormalised barycentrics of the centre.
-                let weights = [edge(b, c, px, py), edge(c, a, px, py), edge(a, b, px, py)];
+                let weights = edges.map(|e| e.at(px, py));
                 let inside = weights
                     .iter()
                     .zip(owns)
