@@ -87,33 +87,36 @@ fn theta_changes_no_pixel() {
     }
 }
 
-#[test]
-fn output_is_bit_identical_at_any_thread_count() {
+/// `command` on the 144-instance scene writes the same bytes at 1, 2 and 7 threads.
+fn assert_identical_at_any_thread_count(command: &str) {
     let dir = tempfile::tempdir().unwrap();
     let scene = scenes_dir().join("many_instances.toml");
     let scene = scene.to_str().unwrap();
-    let mut files = Vec::new();
-    for threads in ["1", "2", "7"] {
-        let out = format!("t{threads}.exr");
-        quatrace_ok(
-            dir.path(),
-            &[
-                "render",
-                scene,
-                "-o",
-                &out,
-                "--threads",
-                threads,
-                "-q",
-                "--width",
-                "200",
-                "--height",
-                "120",
-            ],
-        );
-        files.push(fs::read(dir.path().join(out)).unwrap());
-    }
-    assert!(files.iter().all(|f| *f == files[0]));
+    let files: Vec<Vec<u8>> = ["1", "2", "7"]
+        .iter()
+        .map(|threads| {
+            let out = format!("t{threads}.exr");
+            let size = ["--width", "200", "--height", "120"];
+            let mut args = vec![command, scene, "-o", &out, "--threads", threads, "-q"];
+            args.extend(size);
+            quatrace_ok(dir.path(), &args);
+            fs::read(dir.path().join(&out)).unwrap()
+        })
+        .collect();
+    assert!(
+        files.iter().all(|f| *f == files[0]),
+        "{command} differs across thread counts"
+    );
+}
+
+#[test]
+fn render_is_bit_identical_at_any_thread_count() {
+    assert_identical_at_any_thread_count("render");
+}
+
+#[test]
+fn raster_is_bit_identical_at_any_thread_count() {
+    assert_identical_at_any_thread_count("raster");
 }
 
 #[test]
@@ -274,35 +277,6 @@ fn raster_writes_the_same_layout_and_stats_keys() {
             "key {key} in {stats}"
         );
     }
-}
-
-#[test]
-fn raster_is_bit_identical_at_any_thread_count() {
-    let dir = tempfile::tempdir().unwrap();
-    let scene = scenes_dir().join("many_instances.toml");
-    let scene = scene.to_str().unwrap();
-    let mut files = Vec::new();
-    for threads in ["1", "2", "7"] {
-        let out = format!("r{threads}.exr");
-        quatrace_ok(
-            dir.path(),
-            &[
-                "raster",
-                scene,
-                "-o",
-                &out,
-                "--threads",
-                threads,
-                "-q",
-                "--width",
-                "200",
-                "--height",
-                "120",
-            ],
-        );
-        files.push(fs::read(dir.path().join(out)).unwrap());
-    }
-    assert!(files.iter().all(|f| *f == files[0]));
 }
 
 #[test]
