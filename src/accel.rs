@@ -185,14 +185,18 @@ fn build_bvh<T: Boundable>(
     bvh2_to_cwbvh(&bvh2, params.max_prims_per_leaf.clamp(1, 3), true, false)
 }
 
-/// A deterministic pseudo-random vector in [−1, 1]³ for index `i` (SplitMix64 bits).
-fn tie_breaking_offset(i: u64) -> Vec3A {
-    let mut z = i
-        .wrapping_mul(0x9e37_79b9_7f4a_7c15)
-        .wrapping_add(0x6a09_e667_f3bc_c909);
+/// SplitMix64 (Steele, Lea and Flood 2014): the `i`-th output of the generator seeded with 0,
+/// a well-mixed 64-bit value for any index; deterministic.
+pub(crate) fn splitmix64(i: u64) -> u64 {
+    let mut z = i.wrapping_mul(0x9e37_79b9_7f4a_7c15);
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^= z >> 31;
+    z ^ (z >> 31)
+}
+
+/// A deterministic pseudo-random vector in [−1, 1]³ for index `i`.
+fn tie_breaking_offset(i: u64) -> Vec3A {
+    let z = splitmix64(i + 1);
     let unit = |bits: u64| (bits & 0xffff) as f32 / 32767.5 - 1.0;
     Vec3A::new(unit(z), unit(z >> 16), unit(z >> 32))
 }

@@ -47,11 +47,10 @@ impl InstanceTransform {
     /// The world box `(min, max)` holding a local box: the bounds of its 8 transformed corners
     /// (the image of a box is a parallelepiped, whose extreme points are those corners).
     pub fn world_from_local_box(&self, lo: DVec3, hi: DVec3) -> (DVec3, DVec3) {
-        (0..8).fold(
+        box_corners(lo, hi).into_iter().fold(
             (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
             |(min, max), corner| {
-                let pick = glam::BVec3::new(corner & 1 != 0, corner & 2 != 0, corner & 4 != 0);
-                let world = self.world_from_local_point(DVec3::select(pick, hi, lo));
+                let world = self.world_from_local_point(corner);
                 (min.min(world), max.max(world))
             },
         )
@@ -61,6 +60,13 @@ impl InstanceTransform {
     pub fn world_from_local_normal(&self, n: DVec3) -> DVec3 {
         self.rotation.rotate(n / self.scale).normalize_or_zero()
     }
+}
+
+/// The eight corners of the box `[lo, hi]` (bit k of the index picks `hi` on axis k).
+pub fn box_corners(lo: DVec3, hi: DVec3) -> [DVec3; 8] {
+    std::array::from_fn(|k| {
+        DVec3::select(glam::BVec3::new(k & 1 != 0, k & 2 != 0, k & 4 != 0), hi, lo)
+    })
 }
 
 #[cfg(test)]

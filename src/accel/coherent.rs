@@ -8,7 +8,7 @@
 use super::{triangle::PreparedRay, Accel, Blas, Hit, InstanceEntry, WorldRay, NEAR_MASS};
 use crate::camera::Camera;
 use crate::film::Tile;
-use crate::transform::InstanceTransform;
+use crate::transform::{box_corners, InstanceTransform};
 use glam::{DVec2, DVec3};
 use obvhs::cwbvh::CwBvh;
 use std::cell::RefCell;
@@ -153,10 +153,7 @@ impl Bounds {
         if min_mass <= nearest_t {
             return Some(min_mass);
         }
-        let corners: [DVec3; 8] = std::array::from_fn(|k| {
-            DVec3::select(glam::BVec3::new(k & 1 != 0, k & 2 != 0, k & 4 != 0), hi, lo)
-        });
-        let pixels = self.covered_pixels(&corners, tile)?;
+        let pixels = self.covered_pixels(&box_corners(lo, hi), tile)?;
         (min_mass <= max_t_in(pixels) * (1.0 + MASS_SLACK)).then_some(min_mass)
     }
 }

@@ -250,14 +250,10 @@ pub fn framing_camera(meshes: &[Mesh], instances: &[Instance], width: u32, heigh
     let tan_y = (fov_y / 2.0).tan() / 1.05;
     let tan_x = tan_y * oriented.aspect();
     let size = (hi - lo).length().max(1e-6);
-    let distance = (0..8)
+    let distance = crate::transform::box_corners(lo, hi)
+        .into_iter()
         .map(|corner| {
-            let pick = |bit: usize, l: f64, h: f64| if corner & bit != 0 { h } else { l };
-            let c = DVec3::new(
-                pick(1, lo.x, hi.x),
-                pick(2, lo.y, hi.y),
-                pick(4, lo.z, hi.z),
-            ) - centre;
+            let c = corner - centre;
             let along = c.dot(view);
             let needed_x = c.dot(oriented.right()).abs() / tan_x - along;
             let needed_y = c.dot(oriented.up()).abs() / tan_y - along;
