@@ -2,6 +2,17 @@
 
 mod common;
 use common::*;
+
+/// The `--stats` keys the issue names, common to `render` and `raster`.
+const STATS_KEYS: &[&str] = &[
+    "triangles",
+    "instances",
+    "width",
+    "height",
+    "build_ms",
+    "trace_ms",
+    "mrays_per_s",
+];
 use std::fs;
 
 #[test]
@@ -135,22 +146,7 @@ fn stats_json_has_the_documented_keys() {
             "-q",
         ],
     );
-    let stats: serde_json::Value =
-        serde_json::from_slice(&fs::read(dir.path().join("s.json")).unwrap()).unwrap();
-    for key in [
-        "triangles",
-        "instances",
-        "width",
-        "height",
-        "build_ms",
-        "trace_ms",
-        "mrays_per_s",
-    ] {
-        assert!(
-            stats.get(key).is_some_and(|v| v.is_number()),
-            "key {key} in {stats}"
-        );
-    }
+    let stats = assert_stats_keys(&dir.path().join("s.json"), STATS_KEYS);
     assert_eq!(stats["triangles"], 4 * 8);
     assert_eq!(stats["instances"], 4);
 }
@@ -260,23 +256,10 @@ fn raster_writes_the_same_layout_and_stats_keys() {
     let names: Vec<&str> = exr.channels.keys().map(String::as_str).collect();
     assert_eq!(names, ["A", "B", "G", "R", "Z"]);
     assert!(dir.path().join("out/raster.png").is_file());
-    let stats: serde_json::Value =
-        serde_json::from_slice(&fs::read(dir.path().join("s.json")).unwrap()).unwrap();
-    for key in [
-        "triangles",
-        "instances",
-        "width",
-        "height",
-        "build_ms",
-        "trace_ms",
-        "mrays_per_s",
-        "raster_ms",
-    ] {
-        assert!(
-            stats.get(key).is_some_and(|v| v.is_number()),
-            "key {key} in {stats}"
-        );
-    }
+    assert_stats_keys(
+        &dir.path().join("s.json"),
+        &[STATS_KEYS, &["raster_ms"]].concat(),
+    );
 }
 
 #[test]

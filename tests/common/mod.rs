@@ -72,3 +72,16 @@ pub fn read_exr(path: &Path) -> Exr {
         channels,
     }
 }
+
+/// Reads a JSON file written by `--stats` and asserts that each of `keys` holds a number.
+pub fn assert_stats_keys(path: &Path, keys: &[&str]) -> serde_json::Value {
+    let stats: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(path).expect("the stats file is written")).unwrap();
+    for key in keys {
+        assert!(
+            stats.get(key).is_some_and(|v| v.is_number()),
+            "key {key} in {stats}"
+        );
+    }
+    stats
+}
