@@ -41,7 +41,7 @@ impl Sample {
 pub const TILE: u32 = 32;
 
 /// A rectangle of pixels `[x0, x1) × [y0, y1)`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Tile {
     pub x0: u32,
     pub y0: u32,
@@ -106,18 +106,31 @@ impl Film {
             a: vec![0.0; pixels],
             z: vec![0.0; pixels],
         };
-        for (tile, samples) in tiles.iter().zip(&rendered) {
-            for ((i, j), sample) in tile.pixels().zip(samples) {
-                film.set(j as usize * width as usize + i as usize, sample);
-            }
-        }
+        // The tiles are copied into the channels band by band (a band: one row of tiles), in
+        // parallel, each band's channels being disjoint slices.
+        let tiles_across = width.div_ceil(TILE) as usize;
+        let band = TILE as usize * width as usize;
+        let Film { r, g, b, a, z, .. } = &mut film;
+        let bands = r.par_chunks_mut(band).zip(g.par_chunks_mut(band)).zip(
+            b.par_chunks_mut(band)
+                .zip(a.par_chunks_mut(band))
+                .zip(z.par_chunks_mut(band)),
+        );
+        bands
+            .zip(rendered.par_chunks(tiles_across))
+            .zip(tiles.par_chunks(tiles_across))
+            .for_each(|((((r, g), ((b, a), z)), samples), band_tiles)| {
+                let y0 = band_tiles[0].y0;
+                for (tile, samples) in band_tiles.iter().zip(samples) {
+                    for ((i, j), sample) in tile.pixels().zip(samples) {
+                        let k = (j - y0) as usize * width as usize + i as usize;
+                        [r[k], g[k], b[k]] = sample.rgb;
+                        a[k] = sample.alpha;
+                        z[k] = sample.depth;
+                    }
+                }
+            });
         film
-    }
-
-    fn set(&mut self, index: usize, sample: &Sample) {
-        [self.r[index], self.g[index], self.b[index]] = sample.rgb;
-        self.a[index] = sample.alpha;
-        self.z[index] = sample.depth;
     }
 
     /// A film of the given size from its pixels in row-major order.

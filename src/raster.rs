@@ -8,7 +8,7 @@ use crate::accel::NEAR_MASS;
 use crate::camera::Camera;
 use crate::film::{Film, Sample, Tile, TILE};
 use crate::quat::MassPoint;
-use crate::render::shade;
+use crate::render::Shader;
 use crate::scene::Scene;
 use indicatif::ProgressBar;
 use rayon::prelude::*;
@@ -305,9 +305,10 @@ pub fn rasterize(scene: &Scene, progress: &ProgressBar) -> Film {
     let triangles = setup(scene);
     let bins = bin(&triangles, camera.width, camera.height);
     let tiles_across = camera.width.div_ceil(TILE) as usize;
+    let shader = Shader::new(scene);
     Film::from_tiles(camera.width, camera.height, progress, |tile| {
         let bin = &bins[(tile.y0 / TILE) as usize * tiles_across + (tile.x0 / TILE) as usize];
-        rasterize_tile(scene, &triangles, bin, tile)
+        rasterize_tile(&shader, camera, &triangles, bin, tile)
     })
 }
 
@@ -327,7 +328,8 @@ fn bin(triangles: &[ScreenTriangle], width: u32, height: u32) -> Vec<Vec<u32>> {
 }
 
 fn rasterize_tile(
-    scene: &Scene,
+    shader: &Shader,
+    camera: &Camera,
     triangles: &[ScreenTriangle],
     bin: &[u32],
     tile: Tile,
@@ -375,13 +377,11 @@ fn rasterize_tile(
             }
         }
     }
-    let camera = &scene.camera;
     tile.pixels()
         .zip(nearest)
         .map(|((i, j), fragment)| {
             fragment.map_or(Sample::MISS, |f| {
-                shade(
-                    scene,
+                shader.shade(
                     f.instance,
                     f.primitive,
                     camera.pixel_ray_direction(i, j),

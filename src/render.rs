@@ -4,7 +4,7 @@
 use crate::accel::Accel;
 use crate::film::{Film, Sample};
 use crate::scene::Scene;
-use glam::DVec3;
+use glam::{DMat3, DVec3};
 use indicatif::ProgressBar;
 
 /// Renders the scene's camera view, tracing each tile's primary rays as coherent packets (whose
@@ -12,40 +12,62 @@ use indicatif::ProgressBar;
 /// is bit-identical at any thread count. `progress` advances once per tile.
 pub fn render(scene: &Scene, accel: &Accel, progress: &ProgressBar) -> Film {
     let camera = &scene.camera;
+    let shader = Shader::new(scene);
     Film::from_tiles(camera.width, camera.height, progress, |tile| {
         tile.pixels()
             .zip(accel.intersect_primary(camera, tile))
             .map(|((i, j), hit)| {
                 hit.map_or(Sample::MISS, |hit| {
                     let direction = camera.pixel_ray_direction(i, j);
-                    shade(scene, hit.instance, hit.primitive, direction, hit.mass)
+                    shader.shade(hit.instance, hit.primitive, direction, hit.mass)
                 })
             })
             .collect()
     })
 }
 
-/// Headlight shading of a surface seen along `direction`: base colour × (ambient + diffuse
-/// |n·v|), two-sided, with planar depth `d = m/sinθ` from the mass (= ray parameter) `mass`.
-/// Shared by the ray tracer and the rasterizer, so that their images agree where their hits do.
-pub fn shade(scene: &Scene, instance: u32, primitive: u32, direction: DVec3, mass: f64) -> Sample {
-    let instance = &scene.instances[instance as usize];
-    let mesh = &scene.meshes[instance.mesh];
-    let [a, b, c] = mesh
-        .triangle_vertices(primitive as usize)
-        .map(|v| v.as_dvec3());
-    let normal = instance
-        .transform
-        .world_from_local_normal((b - a).cross(c - a));
-    let facing = normal.dot(direction.normalize()).abs() as f32;
-    let light = 0.15 + 0.85 * facing;
-    let color = instance
-        .color
-        .unwrap_or_else(|| mesh.triangle_color(primitive as usize));
-    Sample {
-        rgb: (color * light).to_array(),
-        alpha: 1.0,
-        depth: scene.camera.depth_from_mass(mass) as f32,
+/// Headlight shading, shared by the ray tracer and the rasterizer so that their images agree
+/// where their hits do.
+pub struct Shader<'a> {
+    scene: &'a Scene,
+    /// Each instance's [`InstanceTransform::normal_matrix`](crate::transform::InstanceTransform::normal_matrix).
+    normal_matrices: Vec<DMat3>,
+}
+
+impl<'a> Shader<'a> {
+    pub fn new(scene: &'a Scene) -> Self {
+        let normal_matrices = scene
+            .instances
+            .iter()
+            .map(|instance| instance.transform.normal_matrix())
+            .collect();
+        Self {
+            scene,
+            normal_matrices,
+        }
+    }
+
+    /// A surface seen along `direction`: base colour × (ambient + diffuse |n·v|/(|n||v|)),
+    /// two-sided, with planar depth `d = m/sinθ` from the mass (= ray parameter) `mass`.
+    pub fn shade(&self, instance: u32, primitive: u32, direction: DVec3, mass: f64) -> Sample {
+        let scene = self.scene;
+        let normal_matrix = &self.normal_matrices[instance as usize];
+        let instance = &scene.instances[instance as usize];
+        let mesh = &scene.meshes[instance.mesh];
+        let [a, b, c] = mesh
+            .triangle_vertices(primitive as usize)
+            .map(|v| v.as_dvec3());
+        let normal = *normal_matrix * (b - a).cross(c - a);
+        let cosine = normal.dot(direction) / (normal.length_squared() * direction.length_squared()).sqrt();
+        let light = 0.15 + 0.85 * cosine.abs() as f32;
+        let color = instance
+            .color
+            .unwrap_or_else(|| mesh.triangle_color(primitive as usize));
+        Sample {
+            rgb: (color * light).to_array(),
+            alpha: 1.0,
+            depth: scene.camera.depth_from_mass(mass) as f32,
+        }
     }
 }
 

@@ -5,7 +5,7 @@
 //! `t` is the same in both spaces.
 
 use crate::quat::Quaternion;
-use glam::DVec3;
+use glam::{DMat3, DVec3};
 
 /// Where an instance sits: `world_from_local(p) = T + q (S ⊙ p) q*`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -56,9 +56,11 @@ impl InstanceTransform {
         )
     }
 
-    /// A surface normal out of instance space: `q (S⁻¹ ⊙ n) q*` (the inverse transpose), unit length.
-    pub fn world_from_local_normal(&self, n: DVec3) -> DVec3 {
-        self.rotation.rotate(n / self.scale).normalize_or_zero()
+    /// The map of surface normals out of instance space, `n ↦ q (S⁻¹ ⊙ n) q*` (the inverse
+    /// transpose, not normalised), as a matrix: its columns are the sandwiched, unscaled axes.
+    pub fn normal_matrix(&self) -> DMat3 {
+        let column = |k: usize| self.rotation.rotate(DVec3::AXES[k] / self.scale[k]);
+        DMat3::from_cols(column(0), column(1), column(2))
     }
 }
 

@@ -8,13 +8,12 @@
 use super::{triangle::PreparedRay, Accel, Blas, Hit, InstanceEntry, WorldRay, NEAR_MASS};
 use crate::camera::Camera;
 use crate::film::Tile;
-use crate::transform::{box_corners, InstanceTransform};
+use crate::transform::InstanceTransform;
 use glam::{DVec2, DVec3};
-use obvhs::cwbvh::CwBvh;
-use std::cell::RefCell;
+use obvhs::cwbvh::{node::CwBvhNode, CwBvh};
 
 /// Pixels on a side of a packet (a render tile is split into packets).
-pub const PACKET: u32 = 8;
+pub const PACKET: u32 = 16;
 
 /// Relative slack on mass comparisons (the tabulated affine maps carry ~1e-16 of rounding; the
 /// watertight test's `f32` distances ~1e-7).
@@ -32,11 +31,21 @@ impl Affine {
         self.n.dot(x) + self.c
     }
 
-    /// The smallest and largest values over a box.
-    fn range(&self, lo: DVec3, hi: DVec3) -> (f64, f64) {
-        let upper = DVec3::select(self.n.cmpge(DVec3::ZERO), hi, lo);
-        let lower = DVec3::select(self.n.cmpge(DVec3::ZERO), lo, hi);
-        (self.at(lower), self.at(upper))
+    /// The smallest (`largest = false`) or largest value over each box of `boxes`.
+    #[inline(always)]
+    fn extreme_over(&self, boxes: &ChildBoxes, largest: bool) -> [f64; 8] {
+        let mut values = [self.c; 8];
+        for k in 0..3 {
+            let corner = if (self.n[k] >= 0.0) == largest {
+                &boxes.hi[k]
+            } else {
+                &boxes.lo[k]
+            };
+            for (value, x) in values.iter_mut().zip(corner) {
+                *value += self.n[k] * x;
+            }
+        }
+        values
     }
 
     /// The same function of instance-local points: `f(T + q (S ⊙ x) q*)`.
@@ -49,13 +58,30 @@ impl Affine {
 }
 
 /// A packet's culling functions in one space: four frustum planes (inside ≥ 0), the mass, and the
-/// raster coordinates times the mass (affine, so raster `x = raster_x/mass`).
+/// raster offsets from the packet's centre times the mass (affine, so that raster
+/// `x = centre.x + offset_x/mass`; offsets rather than raster coordinates keep the divisions'
+/// values small).
 #[derive(Clone, Copy, Debug)]
 struct Bounds {
     planes: [Affine; 4],
     mass: Affine,
-    raster_x: Affine,
-    raster_y: Affine,
+    offset_x: Affine,
+    offset_y: Affine,
+    /// The packet's centre in raster coordinates.
+    centre: DVec2,
+}
+
+/// Pixel centres `k + 1/2` nearer than this to a projected bound count as covered: a margin over the
+/// rounding of the bounds' `f64` arithmetic.
+const PIXEL_PAD: f64 = 1e-3;
+
+/// The range `first..=last` of pixel indices in `start..end` whose centres lie in `[lo, hi]`
+/// (padded by `PIXEL_PAD`), as `f64`; empty when `first > last`.
+#[inline(always)]
+fn pixel_range(lo: f64, hi: f64, start: u32, end: u32) -> (f64, f64) {
+    let first = (lo - PIXEL_PAD - 0.5).ceil().max(f64::from(start));
+    let last = (hi + PIXEL_PAD - 0.5).floor().min(f64::from(end) - 1.0);
+    (first, last)
 }
 
 impl Bounds {
@@ -67,19 +93,20 @@ impl Bounds {
         let (x1, y1) = (f64::from(tile.x1) - margin, f64::from(tile.y1) - margin);
         let corners =
             [(x0, y0), (x1, y0), (x1, y1), (x0, y1)].map(|(x, y)| camera.ray_direction(x, y));
-        let centre = camera.ray_direction((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        let centre = DVec2::new((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        let centre_ray = camera.ray_direction(centre.x, centre.y);
         let eye = camera.position;
         let planes = std::array::from_fn(|k| {
             let n = corners[k].cross(corners[(k + 1) % 4]);
-            let n = if n.dot(centre) < 0.0 { -n } else { n }.normalize();
+            let n = if n.dot(centre_ray) < 0.0 { -n } else { n }.normalize();
             Affine { n, c: -n.dot(eye) }
         });
-        // Tabulate the forward sandwich's mass and raster·mass at E + 2N and its neighbours along
-        // the axes (all of mass ≥ sinθ); both are affine in the point.
+        // Tabulate the forward sandwich's mass and raster offset·mass at E + 2N and its neighbours
+        // along the axes (all of mass ≥ sinθ); both are affine in the point.
         let at = |p: DVec3| {
             let mp = camera.project(p);
             let (rx, ry) = camera.raster_from_mass_point(mp).unwrap_or_default();
-            DVec3::new(mp.mass, rx * mp.mass, ry * mp.mass)
+            DVec3::new(mp.mass, (rx - centre.x) * mp.mass, (ry - centre.y) * mp.mass)
         };
         let base = eye + 2.0 * camera.view_normal();
         let origin = at(base);
@@ -94,8 +121,9 @@ impl Bounds {
         Self {
             planes,
             mass: affine(0),
-            raster_x: affine(1),
-            raster_y: affine(2),
+            offset_x: affine(1),
+            offset_y: affine(2),
+            centre,
         }
     }
 
@@ -103,14 +131,15 @@ impl Bounds {
         Self {
             planes: self.planes.map(|p| p.to_local(t)),
             mass: self.mass.to_local(t),
-            raster_x: self.raster_x.to_local(t),
-            raster_y: self.raster_y.to_local(t),
+            offset_x: self.offset_x.to_local(t),
+            offset_y: self.offset_y.to_local(t),
+            centre: self.centre,
         }
     }
 
     /// The pixels of `tile` whose centre rays may meet the convex hull of `points`: the rectangle
-    /// their projections span (padded by 1/1000 pixel); the whole tile when a point is not in
-    /// front of the near plane (it has no projection); `None` when no pixel can.
+    /// their projections span (padded by `PIXEL_PAD`); the whole tile when a point is not in front
+    /// of the near plane (it has no projection); `None` when no pixel can.
     fn covered_pixels(&self, points: &[DVec3], tile: Tile) -> Option<Tile> {
         let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
         for &p in points {
@@ -118,14 +147,12 @@ impl Bounds {
             if !(m > f64::from(NEAR_MASS)) {
                 return Some(tile);
             }
-            let raster = DVec2::new(self.raster_x.at(p), self.raster_y.at(p)) / m;
-            (lo, hi) = (lo.min(raster), hi.max(raster));
+            let offset = DVec2::new(self.offset_x.at(p), self.offset_y.at(p)) / m;
+            (lo, hi) = (lo.min(offset), hi.max(offset));
         }
-        let pad = 1e-3;
-        let first = |v: f64, start: u32| (v - pad - 0.5).ceil().max(f64::from(start));
-        let last = |v: f64, end: u32| (v + pad - 0.5).floor().min(f64::from(end) - 1.0);
-        let (i0, i1) = (first(lo.x, tile.x0), last(hi.x, tile.x1));
-        let (j0, j1) = (first(lo.y, tile.y0), last(hi.y, tile.y1));
+        let (lo, hi) = (lo + self.centre, hi + self.centre);
+        let (i0, i1) = pixel_range(lo.x, hi.x, tile.x0, tile.x1);
+        let (j0, j1) = pixel_range(lo.y, hi.y, tile.y0, tile.y1);
         (i0 <= i1 && j0 <= j1).then(|| Tile {
             x0: i0 as u32,
             y0: j0 as u32,
@@ -134,61 +161,183 @@ impl Bounds {
         })
     }
 
-    /// The least mass of a box, if it may hold a hit nearer than the current hits of the rays it
-    /// covers: `nearest_t` is the least current hit distance of the packet (a box in front of it
-    /// cannot be occluded), `max_t_in` the largest over a pixel rectangle.
-    fn box_may_hit(
-        &self,
-        lo: DVec3,
-        hi: DVec3,
-        tile: Tile,
-        nearest_t: f64,
-        max_t_in: impl Fn(Tile) -> f64,
-    ) -> Option<f64> {
-        let (min_mass, max_mass) = self.mass.range(lo, hi);
-        let outside = self.planes.iter().any(|p| p.range(lo, hi).1 < 0.0);
-        if max_mass < f64::from(NEAR_MASS) * (1.0 - MASS_SLACK) || outside {
-            return None;
+    /// The children of `node` that may hold a hit for a pixel centre of `tile`, with their least
+    /// masses and the pixels they may cover. A child in front of the near plane covers the pixel
+    /// centres in the quotient of its offset and mass intervals (a conservative bound on its
+    /// projection); one reaching behind it is kept, covering the whole tile, if it is not wholly
+    /// behind and meets the frustum.
+    #[inline(always)]
+    fn children_in_view(&self, node: &CwBvhNode, tile: Tile) -> ChildrenInView {
+        let boxes = ChildBoxes::of(node);
+        let min_mass = self.mass.extreme_over(&boxes, false);
+        let max_mass = self.mass.extreme_over(&boxes, true);
+        let offsets = [
+            self.offset_x.extreme_over(&boxes, false),
+            self.offset_x.extreme_over(&boxes, true),
+            self.offset_y.extreme_over(&boxes, false),
+            self.offset_y.extreme_over(&boxes, true),
+        ];
+        let near = f64::from(NEAR_MASS);
+        let mut view = ChildrenInView {
+            min_mass,
+            pixels: [Tile::default(); 8],
+            in_view: 0,
+        };
+        let mut straddling = 0u32;
+        for c in (0..8).filter(|&c| !node.is_child_empty(c)) {
+            if min_mass[c] > near {
+                let span = |lo: f64, hi: f64, centre: f64, start: u32, end: u32| {
+                    let low = (lo / min_mass[c]).min(lo / max_mass[c]);
+                    let high = (hi / min_mass[c]).max(hi / max_mass[c]);
+                    pixel_range(centre + low, centre + high, start, end)
+                };
+                let (i0, i1) = span(offsets[0][c], offsets[1][c], self.centre.x, tile.x0, tile.x1);
+                let (j0, j1) = span(offsets[2][c], offsets[3][c], self.centre.y, tile.y0, tile.y1);
+                if i0 <= i1 && j0 <= j1 {
+                    view.in_view |= 1 << c;
+                    view.pixels[c] = Tile {
+                        x0: i0 as u32,
+                        y0: j0 as u32,
+                        x1: i1 as u32 + 1,
+                        y1: j1 as u32 + 1,
+                    };
+                }
+            } else if !(max_mass[c] < near * (1.0 - MASS_SLACK)) {
+                straddling |= 1 << c;
+            }
         }
-        if min_mass <= nearest_t {
-            return Some(min_mass);
+        if straddling != 0 {
+            for plane in &self.planes {
+                let farthest = plane.extreme_over(&boxes, true);
+                for (c, value) in farthest.iter().enumerate() {
+                    if *value < 0.0 {
+                        straddling &= !(1 << c);
+                    }
+                }
+            }
+            for c in 0..8 {
+                if straddling & (1 << c) != 0 {
+                    view.pixels[c] = tile;
+                }
+            }
+            view.in_view |= straddling;
         }
-        let pixels = self.covered_pixels(&box_corners(lo, hi), tile)?;
-        (min_mass <= max_t_in(pixels) * (1.0 + MASS_SLACK)).then_some(min_mass)
+        view
     }
 }
+
+/// The outcome of [`Bounds::children_in_view`].
+struct ChildrenInView {
+    min_mass: [f64; 8],
+    /// The pixels each child in view may cover.
+    pixels: [Tile; 8],
+    /// Bit `c` set for each child in view.
+    in_view: u32,
+}
+
+impl ChildrenInView {
+    /// The children in view, in slot order.
+    fn children(&self) -> impl Iterator<Item = usize> {
+        let mut bits = self.in_view;
+        std::iter::from_fn(move || {
+            (bits != 0).then(|| {
+                let child = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                child
+            })
+        })
+    }
+
+    /// Whether child `c` may hold a hit nearer than the current hits of the rays it covers. A box
+    /// nearer than every current hit cannot be occluded; one farther than all is; in between, the
+    /// current hits of the pixels it covers decide.
+    fn may_hit(&self, c: usize, packet: &Packet) -> bool {
+        let min_mass = self.min_mass[c];
+        let occluded = |farthest_t: f64| min_mass > farthest_t * (1.0 + MASS_SLACK);
+        min_mass <= packet.nearest_t
+            || (!occluded(packet.farthest_t) && !occluded(packet.max_t_in(self.pixels[c])))
+    }
+}
+
+/// Rays in a packet at most.
+const MAX_RAYS: usize = (PACKET * PACKET) as usize;
 
 /// The rays of one packet: its pixel block, their world directions and current closest hits.
 struct Packet {
     tile: Tile,
     origin: DVec3,
-    directions: Vec<DVec3>,
-    best: Vec<Option<Hit>>,
-    /// The least current hit distance over the packet (infinite while a ray has none).
+    directions: [DVec3; MAX_RAYS],
+    best: [Option<Hit>; MAX_RAYS],
+    /// `best`'s hit distances in `f64`, infinite for a ray without a hit.
+    best_t: [f64; MAX_RAYS],
+    /// The least current hit distance over the packet (infinite while no ray has a hit).
     nearest_t: f64,
+    /// The largest current hit distance over the packet (infinite while a ray has none).
+    farthest_t: f64,
 }
 
 impl Packet {
+    fn new() -> Self {
+        Self {
+            tile: Tile::default(),
+            origin: DVec3::ZERO,
+            directions: [DVec3::ZERO; MAX_RAYS],
+            best: [None; MAX_RAYS],
+            best_t: [f64::INFINITY; MAX_RAYS],
+            nearest_t: f64::INFINITY,
+            farthest_t: f64::INFINITY,
+        }
+    }
+
+    /// Starts the packet of the camera rays through the pixel centres of `tile`.
+    fn reset(&mut self, camera: &Camera, tile: Tile) {
+        self.tile = tile;
+        self.origin = camera.position;
+        for (k, (i, j)) in tile.pixels().enumerate() {
+            self.directions[k] = camera.pixel_ray_direction(i, j);
+        }
+        let rays = tile.len();
+        self.best[..rays].fill(None);
+        self.best_t[..rays].fill(f64::INFINITY);
+        self.nearest_t = f64::INFINITY;
+        self.farthest_t = f64::INFINITY;
+    }
+
+    fn len(&self) -> usize {
+        self.tile.len()
+    }
+
     /// Index of pixel `(i, j)` in the packet.
     fn index(&self, i: u32, j: u32) -> usize {
         (j - self.tile.y0) as usize * (self.tile.x1 - self.tile.x0) as usize
             + (i - self.tile.x0) as usize
     }
 
-    fn update_nearest_t(&mut self) {
-        self.nearest_t = self
-            .best
-            .iter()
-            .map(|h| h.map_or(f64::INFINITY, |h| f64::from(h.t)))
-            .fold(f64::INFINITY, f64::min);
+    /// Makes `hit` ray `k`'s closest hit if it comes before the current one; true if it did.
+    fn offer(&mut self, k: usize, hit: Hit) -> bool {
+        let better = self.best[k].is_none_or(|b| hit.is_before(&b));
+        if better {
+            self.best[k] = Some(hit);
+            self.best_t[k] = f64::from(hit.t);
+            self.nearest_t = self.nearest_t.min(self.best_t[k]);
+        }
+        better
+    }
+
+    fn update_farthest_t(&mut self) {
+        self.farthest_t = self.best_t[..self.len()].iter().copied().fold(0.0, f64::max);
     }
 
     /// The largest current hit distance over the rays of a pixel rectangle (infinite while one of
     /// them has no hit).
     fn max_t_in(&self, pixels: Tile) -> f64 {
-        pixels
-            .pixels()
-            .map(|(i, j)| self.best[self.index(i, j)].map_or(f64::INFINITY, |h| f64::from(h.t)))
+        let width = (pixels.x1 - pixels.x0) as usize;
+        (pixels.y0..pixels.y1)
+            .flat_map(|j| {
+                let start = self.index(pixels.x0, j);
+                &self.best_t[start..start + width]
+            })
+            .copied()
             .fold(0.0, f64::max)
     }
 }
@@ -196,16 +345,16 @@ impl Packet {
 /// The packet's rays carried into the space of the instance being visited, made on first use:
 /// a stamp per ray tells whether its entry belongs to the current visit, so nothing is cleared.
 struct LocalRays {
-    rays: Vec<Option<PreparedRay>>,
-    stamps: Vec<u32>,
+    rays: [Option<PreparedRay>; MAX_RAYS],
+    stamps: [u32; MAX_RAYS],
     visit: u32,
 }
 
 impl LocalRays {
-    fn new(count: usize) -> Self {
+    fn new() -> Self {
         Self {
-            rays: vec![None; count],
-            stamps: vec![0; count],
+            rays: [None; MAX_RAYS],
+            stamps: [0; MAX_RAYS],
             visit: 0,
         }
     }
@@ -223,51 +372,76 @@ impl LocalRays {
     }
 }
 
-/// A child box of a CwBvh node in `f64`, widened by one quantum on each side.
-fn child_box(bvh: &CwBvh, node: usize, child: usize) -> (DVec3, DVec3) {
-    let node = &bvh.nodes[node];
-    let aabb = node.child_aabb(child);
-    let quantum = node.compute_extent().as_dvec3();
-    (aabb.min.as_dvec3() - quantum, aabb.max.as_dvec3() + quantum)
+/// Everything a worker reuses from packet to packet.
+struct Scratch {
+    packet: Packet,
+    local_rays: LocalRays,
+    tlas_stack: Vec<usize>,
+    blas_stack: Vec<usize>,
 }
 
-/// Visits the CwBvh under `bounds` for the rays of `tile`: `leaf(first_slot, count)` is called for
-/// every leaf whose box may hold a hit nearer than the current hits of the rays it covers;
-/// nearer children (by least mass) are visited first.
+/// The eight child boxes of a CwBvh node in `f64`, axis by axis (so that the tests below run on
+/// all eight at once), each widened by one quantum per side. The `f64` decoding `p + e·q` is exact,
+/// and the quantum covers the `f32` rounding of the builder's quantization.
+struct ChildBoxes {
+    lo: [[f64; 8]; 3],
+    hi: [[f64; 8]; 3],
+}
+
+impl ChildBoxes {
+    #[inline(always)]
+    fn of(node: &CwBvhNode) -> Self {
+        let quantum = node.compute_extent();
+        let planes = [
+            (&node.child_min_x, &node.child_max_x),
+            (&node.child_min_y, &node.child_max_y),
+            (&node.child_min_z, &node.child_max_z),
+        ];
+        let (mut lo, mut hi) = ([[0.0; 8]; 3], [[0.0; 8]; 3]);
+        for (k, (min, max)) in planes.into_iter().enumerate() {
+            let (p, e) = (f64::from(node.p[k]), f64::from(quantum[k]));
+            for c in 0..8 {
+                lo[k][c] = p + e * (f64::from(min[c]) - 1.0);
+                hi[k][c] = p + e * (f64::from(max[c]) + 1.0);
+            }
+        }
+        Self { lo, hi }
+    }
+}
+
+/// Visits the CwBvh under `bounds` for the packet's rays: `leaf(packet, first_slot, count, pixels)`
+/// is called for every leaf whose box may hold a hit nearer than the current hits of the rays it
+/// covers (those of `pixels`); nearer children (by least mass) are visited first.
 fn traverse(
     bvh: &CwBvh,
     bounds: &Bounds,
-    packet: &RefCell<Packet>,
-    mut leaf: impl FnMut(usize, usize),
+    packet: &mut Packet,
+    stack: &mut Vec<usize>,
+    mut leaf: impl FnMut(&mut Packet, usize, usize, Tile),
 ) {
-    let tile = packet.borrow().tile;
     if bvh.nodes.is_empty() {
         return;
     }
-    let mut stack = vec![0usize];
+    stack.clear();
+    stack.push(0);
     while let Some(index) = stack.pop() {
         let node = &bvh.nodes[index];
         let mut children = [(0.0, 0usize); 8];
         let mut count = 0;
-        let current = packet.borrow();
-        for child in (0..8).filter(|&c| !node.is_child_empty(c)) {
-            let (lo, hi) = child_box(bvh, index, child);
-            let max_t_in = |pixels| current.max_t_in(pixels);
-            if let Some(min_mass) = bounds.box_may_hit(lo, hi, tile, current.nearest_t, max_t_in) {
-                children[count] = (min_mass, child);
-                count += 1;
-            }
+        let view = bounds.children_in_view(node, packet.tile);
+        for child in view.children().filter(|&c| view.may_hit(c, packet)) {
+            children[count] = (view.min_mass[child], child);
+            count += 1;
         }
-        drop(current);
         let children = &mut children[..count];
-        children.sort_by(|a, b| b.0.total_cmp(&a.0));
+        children.sort_unstable_by(|a, b| b.0.total_cmp(&a.0));
         // Farthest first onto the stack; leaves are handled nearest first right away.
         for &(_, child) in children.iter().filter(|(_, c)| !node.is_leaf(*c)) {
             stack.push(node.child_node_index(child) as usize);
         }
         for &(_, child) in children.iter().rev().filter(|(_, c)| node.is_leaf(*c)) {
             let (first, count) = node.child_primitives(child);
-            leaf(first as usize, count as usize);
+            leaf(packet, first as usize, count as usize, view.pixels[child]);
         }
     }
 }
@@ -279,6 +453,12 @@ impl Accel {
     pub fn intersect_primary(&self, camera: &Camera, tile: Tile) -> Vec<Option<Hit>> {
         let mut hits = vec![None; tile.len()];
         let width = (tile.x1 - tile.x0) as usize;
+        let mut scratch = Box::new(Scratch {
+            packet: Packet::new(),
+            local_rays: LocalRays::new(),
+            tlas_stack: Vec::new(),
+            blas_stack: Vec::new(),
+        });
         for py in (tile.y0..tile.y1).step_by(PACKET as usize) {
             for px in (tile.x0..tile.x1).step_by(PACKET as usize) {
                 let block = Tile {
@@ -287,78 +467,74 @@ impl Accel {
                     x1: (px + PACKET).min(tile.x1),
                     y1: (py + PACKET).min(tile.y1),
                 };
-                let packet = self.trace_packet(camera, block);
-                for ((i, j), hit) in block.pixels().zip(packet.best) {
-                    hits[(j - tile.y0) as usize * width + (i - tile.x0) as usize] = hit;
+                self.trace_packet(camera, block, &mut scratch);
+                for ((i, j), hit) in block.pixels().zip(&scratch.packet.best) {
+                    hits[(j - tile.y0) as usize * width + (i - tile.x0) as usize] = *hit;
                 }
             }
         }
         hits
     }
 
-    fn trace_packet(&self, camera: &Camera, block: Tile) -> Packet {
-        let directions: Vec<DVec3> = block
-            .pixels()
-            .map(|(i, j)| camera.pixel_ray_direction(i, j))
-            .collect();
-        let packet = RefCell::new(Packet {
-            tile: block,
-            origin: camera.position,
-            best: vec![None; directions.len()],
-            directions,
-            nearest_t: f64::INFINITY,
-        });
+    fn trace_packet(&self, camera: &Camera, block: Tile, scratch: &mut Scratch) {
+        let Scratch {
+            packet,
+            local_rays,
+            tlas_stack,
+            blas_stack,
+        } = scratch;
+        packet.reset(camera, block);
         let bounds = Bounds::new(camera, block);
-        let mut local_rays = LocalRays::new(block.len());
-        traverse(&self.tlas, &bounds, &packet, |first, count| {
+        traverse(&self.tlas, &bounds, packet, tlas_stack, |packet, first, count, _| {
             for slot in first..first + count {
                 let instance = self.tlas.primitive_indices[slot];
                 let entry = &self.instances[instance as usize];
                 let local = bounds.to_local(&entry.transform);
                 local_rays.next_instance();
-                self.trace_instance(&packet, entry, instance, &local, &mut local_rays);
-            }
-        });
-        packet.into_inner()
-    }
-
-    fn trace_instance(
-        &self,
-        packet: &RefCell<Packet>,
-        entry: &InstanceEntry,
-        instance: u32,
-        bounds: &Bounds,
-        local_rays: &mut LocalRays,
-    ) {
-        let blas = &self.blases[entry.blas];
-        traverse(&blas.bvh, bounds, packet, |first, count| {
-            let packet = &mut *packet.borrow_mut();
-            let mut updated = false;
-            for slot in first..first + count {
-                updated |= test_triangle(blas, slot, instance, entry, bounds, packet, local_rays);
-            }
-            if updated {
-                packet.update_nearest_t();
+                let blas = &self.blases[entry.blas];
+                traverse(&blas.bvh, &local, packet, blas_stack, |packet, first, count, pixels| {
+                    let mut updated = false;
+                    for slot in first..first + count {
+                        let triangle = TriangleRef { blas, slot, instance, entry };
+                        updated |= test_triangle(triangle, &local, pixels, packet, local_rays);
+                    }
+                    if updated {
+                        packet.update_farthest_t();
+                    }
+                });
             }
         });
     }
 }
 
-/// Tests one BLAS triangle against the packet's rays whose pixel centres lie in its projected
-/// bounding box (all rays when a vertex is not in front of the near plane). True if a hit improved.
-fn test_triangle(
-    blas: &Blas,
+/// One BLAS triangle of one instance.
+struct TriangleRef<'a> {
+    blas: &'a Blas,
     slot: usize,
     instance: u32,
-    entry: &InstanceEntry,
+    entry: &'a InstanceEntry,
+}
+
+/// Tests one BLAS triangle of a leaf covering `leaf_pixels` against the packet's rays there whose
+/// pixel centres lie in its projected bounding box (the triangle's own box is skipped when the leaf
+/// covers a single pixel). True if a hit improved.
+fn test_triangle(
+    triangle: TriangleRef,
     bounds: &Bounds,
+    leaf_pixels: Tile,
     packet: &mut Packet,
     local_rays: &mut LocalRays,
 ) -> bool {
-    let triangle = &blas.triangles[slot];
-    let vertices = triangle.map(|v| v.as_dvec3());
-    let Some(pixels) = bounds.covered_pixels(&vertices, packet.tile) else {
-        return false;
+    let TriangleRef { blas, slot, instance, entry } = triangle;
+    let vertices = &blas.triangles[slot];
+    let pixels = if leaf_pixels.len() == 1 {
+        leaf_pixels
+    } else {
+        let Some(pixels) = bounds.covered_pixels(&vertices.map(|v| v.as_dvec3()), leaf_pixels)
+        else {
+            return false;
+        };
+        pixels
     };
     let mut updated = false;
     for (i, j) in pixels.pixels() {
@@ -369,13 +545,9 @@ fn test_triangle(
                 direction: packet.directions[k],
             })
         });
-        let best = &mut packet.best[k];
-        let t_max = best.map_or(f32::INFINITY, |h| h.t);
-        if let Some(hit) = blas.hit(ray, triangle, slot, instance, t_max) {
-            if best.is_none_or(|b| hit.is_before(&b)) {
-                *best = Some(hit);
-                updated = true;
-            }
+        let t_max = packet.best[k].map_or(f32::INFINITY, |h| h.t);
+        if let Some(hit) = blas.hit(ray, vertices, slot, instance, t_max) {
+            updated |= packet.offer(k, hit);
         }
     }
     updated
