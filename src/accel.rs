@@ -16,7 +16,7 @@ pub mod kernels {
     pub use super::triangle::PreparedRay;
 }
 
-use crate::scene::{Mesh, Scene};
+use crate::scene::{face_normal, Mesh, Scene};
 use crate::transform::InstanceTransform;
 use glam::{DVec3, Vec2, Vec3, Vec3A};
 use obvhs::{
@@ -76,6 +76,8 @@ pub struct Hit {
     pub mass: f64,
     /// Barycentric weights of the triangle's second and third vertices.
     pub barycentrics: Vec2,
+    /// The triangle's unnormalised face normal in instance space, [`face_normal`].
+    pub normal: DVec3,
 }
 
 impl Hit {
@@ -320,12 +322,15 @@ impl Blas {
         t_max: f32,
     ) -> Option<Hit> {
         let (t, barycentrics) = ray.intersect(triangle, t_max)?;
+        let vertices = triangle.map(|v| v.as_dvec3());
+        let normal = face_normal(vertices);
         Some(Hit {
             instance,
             primitive: self.triangle_ids[slot],
             t,
-            mass: ray.precise_t(triangle),
+            mass: ray.precise_t(vertices[0], normal),
             barycentrics,
+            normal,
         })
     }
 

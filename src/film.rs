@@ -87,15 +87,6 @@ impl Film {
         use rayon::prelude::*;
         let tiles = tiles(width, height);
         progress.set_length(tiles.len() as u64);
-        let rendered: Vec<Vec<Sample>> = tiles
-            .par_iter()
-            .map(|&tile| {
-                let samples = render_tile(tile);
-                debug_assert_eq!(samples.len(), tile.len());
-                progress.inc(1);
-                samples
-            })
-            .collect();
         let pixels = width as usize * height as usize;
         let mut film = Self {
             width,
@@ -106,8 +97,8 @@ impl Film {
             a: vec![0.0; pixels],
             z: vec![0.0; pixels],
         };
-        // The tiles are copied into the channels band by band (a band: one row of tiles), in
-        // parallel, each band's channels being disjoint slices.
+        // Bands (rows of tiles) own disjoint slices of the channels; the tiles of a band are
+        // rendered in parallel too, each into a small buffer that is then copied into its band.
         let tiles_across = width.div_ceil(TILE) as usize;
         let band = TILE as usize * width as usize;
         let Film { r, g, b, a, z, .. } = &mut film;
@@ -116,12 +107,19 @@ impl Film {
                 .zip(a.par_chunks_mut(band))
                 .zip(z.par_chunks_mut(band)),
         );
-        bands
-            .zip(rendered.par_chunks(tiles_across))
-            .zip(tiles.par_chunks(tiles_across))
-            .for_each(|((((r, g), ((b, a), z)), samples), band_tiles)| {
+        bands.zip(tiles.par_chunks(tiles_across)).for_each(
+            |(((r, g), ((b, a), z)), band_tiles)| {
+                let rendered: Vec<Vec<Sample>> = band_tiles
+                    .par_iter()
+                    .map(|&tile| {
+                        let samples = render_tile(tile);
+                        debug_assert_eq!(samples.len(), tile.len());
+                        progress.inc(1);
+                        samples
+                    })
+                    .collect();
                 let y0 = band_tiles[0].y0;
-                for (tile, samples) in band_tiles.iter().zip(samples) {
+                for (tile, samples) in band_tiles.iter().zip(rendered) {
                     for ((i, j), sample) in tile.pixels().zip(samples) {
                         let k = (j - y0) as usize * width as usize + i as usize;
                         [r[k], g[k], b[k]] = sample.rgb;
@@ -129,7 +127,8 @@ impl Film {
                         z[k] = sample.depth;
                     }
                 }
-            });
+            },
+        );
         film
     }
 

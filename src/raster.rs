@@ -384,6 +384,7 @@ fn rasterize_tile(
                 shader.shade(
                     f.instance,
                     f.primitive,
+                    shader.mesh_of(f.instance).triangle_normal(f.primitive as usize),
                     camera.pixel_ray_direction(i, j),
                     f.mass,
                 )

@@ -3,7 +3,7 @@
 
 use crate::accel::Accel;
 use crate::film::{Film, Sample};
-use crate::scene::Scene;
+use crate::scene::{Mesh, Scene};
 use glam::{DMat3, DVec3};
 use indicatif::ProgressBar;
 
@@ -19,7 +19,7 @@ pub fn render(scene: &Scene, accel: &Accel, progress: &ProgressBar) -> Film {
             .map(|((i, j), hit)| {
                 hit.map_or(Sample::MISS, |hit| {
                     let direction = camera.pixel_ray_direction(i, j);
-                    shader.shade(hit.instance, hit.primitive, direction, hit.mass)
+                    shader.shade(hit.instance, hit.primitive, hit.normal, direction, hit.mass)
                 })
             })
             .collect()
@@ -47,17 +47,27 @@ impl<'a> Shader<'a> {
         }
     }
 
-    /// A surface seen along `direction`: base colour × (ambient + diffuse |n·v|/(|n||v|)),
-    /// two-sided, with planar depth `d = m/sinθ` from the mass (= ray parameter) `mass`.
-    pub fn shade(&self, instance: u32, primitive: u32, direction: DVec3, mass: f64) -> Sample {
+    /// The mesh of an instance.
+    pub fn mesh_of(&self, instance: u32) -> &Mesh {
+        &self.scene.meshes[self.scene.instances[instance as usize].mesh]
+    }
+
+    /// Triangle `primitive` of `instance`, whose instance-space face normal is `local_normal`
+    /// ([`face_normal`](crate::scene::face_normal)), seen along `direction`: base colour ×
+    /// (ambient + diffuse |n·v|/(|n||v|)), two-sided, with planar depth `d = m/sinθ` from the mass
+    /// (= ray parameter) `mass`.
+    pub fn shade(
+        &self,
+        instance: u32,
+        primitive: u32,
+        local_normal: DVec3,
+        direction: DVec3,
+        mass: f64,
+    ) -> Sample {
         let scene = self.scene;
-        let normal_matrix = &self.normal_matrices[instance as usize];
+        let normal = self.normal_matrices[instance as usize] * local_normal;
         let instance = &scene.instances[instance as usize];
         let mesh = &scene.meshes[instance.mesh];
-        let [a, b, c] = mesh
-            .triangle_vertices(primitive as usize)
-            .map(|v| v.as_dvec3());
-        let normal = *normal_matrix * (b - a).cross(c - a);
         let cosine = normal.dot(direction) / (normal.length_squared() * direction.length_squared()).sqrt();
         let light = 0.15 + 0.85 * cosine.abs() as f32;
         let color = instance

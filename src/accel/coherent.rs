@@ -272,8 +272,22 @@ struct Packet {
     best_t: [f64; MAX_RAYS],
     /// The least current hit distance over the packet (infinite while no ray has a hit).
     nearest_t: f64,
-    /// The largest current hit distance over the packet (infinite while a ray has none).
+    /// The largest current hit distance over the packet (infinite while a ray has none), valid
+    /// unless `farthest_t_stale`.
     farthest_t: f64,
+    farthest_t_stale: bool,
+    /// Rays without a hit yet.
+    misses: usize,
+}
+
+/// The larger of two distances, which are never NaN (plain comparisons vectorize; `f64::max`'s
+/// NaN handling does not).
+fn larger(a: f64, b: f64) -> f64 {
+    if b > a {
+        b
+    } else {
+        a
+    }
 }
 
 impl Packet {
@@ -286,6 +300,8 @@ impl Packet {
             best_t: [f64::INFINITY; MAX_RAYS],
             nearest_t: f64::INFINITY,
             farthest_t: f64::INFINITY,
+            farthest_t_stale: false,
+            misses: 0,
         }
     }
 
@@ -301,6 +317,8 @@ impl Packet {
         self.best_t[..rays].fill(f64::INFINITY);
         self.nearest_t = f64::INFINITY;
         self.farthest_t = f64::INFINITY;
+        self.farthest_t_stale = false;
+        self.misses = rays;
     }
 
     fn len(&self) -> usize {
@@ -313,19 +331,28 @@ impl Packet {
             + (i - self.tile.x0) as usize
     }
 
-    /// Makes `hit` ray `k`'s closest hit if it comes before the current one; true if it did.
-    fn offer(&mut self, k: usize, hit: Hit) -> bool {
-        let better = self.best[k].is_none_or(|b| hit.is_before(&b));
-        if better {
+    /// Makes `hit` ray `k`'s closest hit if it comes before the current one.
+    fn offer(&mut self, k: usize, hit: Hit) {
+        if self.best[k].is_none_or(|b| hit.is_before(&b)) {
+            let previous = self.best_t[k];
             self.best[k] = Some(hit);
             self.best_t[k] = f64::from(hit.t);
             self.nearest_t = self.nearest_t.min(self.best_t[k]);
+            if previous == f64::INFINITY {
+                self.misses -= 1;
+                self.farthest_t_stale |= self.misses == 0;
+            } else {
+                self.farthest_t_stale |= previous >= self.farthest_t;
+            }
         }
-        better
     }
 
-    fn update_farthest_t(&mut self) {
-        self.farthest_t = self.best_t[..self.len()].iter().copied().fold(0.0, f64::max);
+    /// Recomputes `farthest_t` if the ray that held it (or the last ray without a hit) improved.
+    fn refresh_farthest_t(&mut self) {
+        if self.farthest_t_stale {
+            self.farthest_t = self.best_t[..self.len()].iter().copied().fold(0.0, larger);
+            self.farthest_t_stale = false;
+        }
     }
 
     /// The largest current hit distance over the rays of a pixel rectangle (infinite while one of
@@ -338,7 +365,7 @@ impl Packet {
                 &self.best_t[start..start + width]
             })
             .copied()
-            .fold(0.0, f64::max)
+            .fold(0.0, larger)
     }
 }
 
@@ -493,14 +520,11 @@ impl Accel {
                 local_rays.next_instance();
                 let blas = &self.blases[entry.blas];
                 traverse(&blas.bvh, &local, packet, blas_stack, |packet, first, count, pixels| {
-                    let mut updated = false;
                     for slot in first..first + count {
                         let triangle = TriangleRef { blas, slot, instance, entry };
-                        updated |= test_triangle(triangle, &local, pixels, packet, local_rays);
+                        test_triangle(triangle, &local, pixels, packet, local_rays);
                     }
-                    if updated {
-                        packet.update_farthest_t();
-                    }
+                    packet.refresh_farthest_t();
                 });
             }
         });
@@ -517,14 +541,14 @@ struct TriangleRef<'a> {
 
 /// Tests one BLAS triangle of a leaf covering `leaf_pixels` against the packet's rays there whose
 /// pixel centres lie in its projected bounding box (the triangle's own box is skipped when the leaf
-/// covers a single pixel). True if a hit improved.
+/// covers a single pixel).
 fn test_triangle(
     triangle: TriangleRef,
     bounds: &Bounds,
     leaf_pixels: Tile,
     packet: &mut Packet,
     local_rays: &mut LocalRays,
-) -> bool {
+) {
     let TriangleRef { blas, slot, instance, entry } = triangle;
     let vertices = &blas.triangles[slot];
     let pixels = if leaf_pixels.len() == 1 {
@@ -532,11 +556,10 @@ fn test_triangle(
     } else {
         let Some(pixels) = bounds.covered_pixels(&vertices.map(|v| v.as_dvec3()), leaf_pixels)
         else {
-            return false;
+            return;
         };
         pixels
     };
-    let mut updated = false;
     for (i, j) in pixels.pixels() {
         let k = packet.index(i, j);
         let ray = local_rays.get(k, || {
@@ -547,8 +570,7 @@ fn test_triangle(
         });
         let t_max = packet.best[k].map_or(f32::INFINITY, |h| h.t);
         if let Some(hit) = blas.hit(ray, vertices, slot, instance, t_max) {
-            updated |= packet.offer(k, hit);
+            packet.offer(k, hit);
         }
     }
-    updated
 }

@@ -68,13 +68,12 @@ impl PreparedRay {
         }
     }
 
-    /// The ray parameter of the hit on a triangle's plane, `n·(v₀ − o) / n·d`, in `f64` from the
-    /// `f64` ray: the watertight test decides *whether* and *which* triangle is hit, this gives
-    /// *where* to ~1e-15 rather than to the ~1e-7/cos(incidence) of its `f32` arithmetic.
-    pub(super) fn precise_t(&self, tri: &[Vec3A; 3]) -> f64 {
-        let [a, b, c] = tri.map(|v| v.as_dvec3());
-        let normal = (b - a).cross(c - a);
-        normal.dot(a - self.origin) / normal.dot(self.direction)
+    /// The ray parameter of the hit on the plane through `vertex` with normal `normal`,
+    /// `n·(v₀ − o) / n·d`, in `f64` from the `f64` ray: the watertight test decides *whether* and
+    /// *which* triangle is hit, this gives *where* to ~1e-15 rather than to the ~1e-7/cos(incidence)
+    /// of its `f32` arithmetic.
+    pub(super) fn precise_t(&self, vertex: DVec3, normal: DVec3) -> f64 {
+        normal.dot(vertex - self.origin) / normal.dot(self.direction)
     }
 
     /// Woop–Benthin–Wald watertight intersection (JCGT 2(1), 2013, Fig. 1): the triangle is sheared

@@ -83,10 +83,21 @@ pub struct Mesh {
     pub triangle_colors: Vec<Vec3>,
 }
 
+/// The unnormalised face normal `(b − a) × (c − a)` of a triangle, in `f64` (its length is twice
+/// the area): the one expression that the ray tracer's hits and the rasterizer's shading share.
+pub fn face_normal([a, b, c]: [DVec3; 3]) -> DVec3 {
+    (b - a).cross(c - a)
+}
+
 impl Mesh {
     /// The base colour of triangle `i`.
     pub fn triangle_color(&self, i: usize) -> Vec3 {
         self.triangle_colors.get(i).copied().unwrap_or(self.color)
+    }
+
+    /// The unnormalised normal `(b − a) × (c − a)` of triangle `i` (see [`face_normal`]).
+    pub fn triangle_normal(&self, i: usize) -> DVec3 {
+        face_normal(self.triangle_vertices(i).map(|v| v.as_dvec3()))
     }
 
     /// The three vertices of triangle `i`.
