@@ -5,7 +5,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use indicatif::ProgressBar;
-use obvhs::BvhBuildParams;
+use quatrace::accel::BvhQuality;
 use quatrace::accel::Accel;
 use quatrace::scene::Scene;
 use std::path::Path;
@@ -34,12 +34,12 @@ fn depth_paths(c: &mut Criterion) {
     group.sample_size(10);
     group.throughput(Throughput::Elements(triangles));
     group.bench_function("bvh_build_very_fast", |b| {
-        b.iter(|| Accel::build(&scene, BvhBuildParams::very_fast_build()))
+        b.iter(|| Accel::build(&scene, BvhQuality::Fast.settings()))
     });
     group.bench_function("raster_frame", |b| {
         b.iter(|| quatrace::raster::rasterize(&scene, &ProgressBar::hidden()))
     });
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     group.throughput(Throughput::Elements(pixels));
     group.bench_function("trace_frame", |b| {
         b.iter(|| quatrace::render::render(&scene, &accel, &ProgressBar::hidden()))

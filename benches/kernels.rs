@@ -10,7 +10,7 @@ use obvhs::cwbvh::builder::build_cwbvh_from_tris;
 use obvhs::triangle::Triangle;
 use obvhs::BvhBuildParams;
 use quatrace::accel::kernels::{intersect_node, octant_inv4, PreparedRay};
-use quatrace::accel::Blas;
+use quatrace::accel::{Blas, BvhQuality};
 use quatrace::camera::Camera;
 use quatrace::quat::Quaternion;
 use quatrace::scene::{builtin, Mesh};
@@ -78,7 +78,7 @@ fn kernels(c: &mut Criterion) {
     let mut group = c.benchmark_group("blas_build_80k");
     group.sample_size(10);
     group.bench_function("very_fast", |b| {
-        b.iter(|| Blas::build(&mesh, BvhBuildParams::very_fast_build()))
+        b.iter(|| Blas::build(&mesh, BvhQuality::Fast.settings()))
     });
     group.finish();
 }

@@ -5,6 +5,7 @@
 //! Closest hits are totally ordered by `(t, instance, primitive)`, so the answer never depends on the
 //! BVH's shape or traversal order: a brute-force loop over all triangles gives the identical hit.
 
+mod collapse;
 mod coherent;
 mod traversal;
 mod triangle;
@@ -22,7 +23,6 @@ use glam::{DVec3, Vec2, Vec3, Vec3A};
 use obvhs::{
     aabb::Aabb,
     bvh2::reinsertion::ReinsertionOptimizer,
-    cwbvh::builder::{build_cwbvh, build_cwbvh_from_tris},
     cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh,
     cwbvh::node::CwBvhNode,
     cwbvh::CwBvh,
@@ -33,28 +33,53 @@ use obvhs::{
 use std::cell::Cell;
 use std::collections::HashSet;
 use std::hash::BuildHasherDefault;
-use std::time::Duration;
 use traversal::{intersect_node, octant_inv4, traverse, TraversalStack};
 use triangle::PreparedRay;
 
 /// BVH build quality: a trade of build time against trace time (both measured by `quatrace bench`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 pub enum BvhQuality {
-    /// obvhs's `very_fast_build`: PLOC with the smallest search radius, light reinsertion.
+    /// obvhs's `very_fast_build` PLOC (smallest search radius, light reinsertion), collapsed to
+    /// 8-wide by opening the largest child (one linear pass).
     #[default]
     Fast,
-    /// obvhs's `medium_build`: wider PLOC search and more reinsertion.
+    /// obvhs's `medium_build` PLOC (wider search, more reinsertion), collapsed to 8-wide by obvhs's
+    /// surface-area-optimal conversion.
     High,
 }
 
 impl BvhQuality {
-    /// The obvhs build parameters of this quality.
-    pub fn params(self) -> BvhBuildParams {
+    /// The build settings of this quality.
+    pub fn settings(self) -> BuildSettings {
         match self {
-            Self::Fast => BvhBuildParams::very_fast_build(),
-            Self::High => BvhBuildParams::medium_build(),
+            Self::Fast => BuildSettings {
+                params: BvhBuildParams::very_fast_build(),
+                collapse: Collapse::LargestChild,
+            },
+            Self::High => BuildSettings {
+                params: BvhBuildParams::medium_build(),
+                collapse: Collapse::SurfaceArea,
+            },
         }
     }
+}
+
+/// How the binary PLOC tree becomes the 8-wide BVH.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Collapse {
+    /// [`collapse::collapse`]: open the largest child until eight (linear time).
+    LargestChild,
+    /// obvhs's `bvh2_to_cwbvh`: the surface-area-optimal collapse (a dynamic programme; children
+    /// ordered for single-ray traversal).
+    SurfaceArea,
+}
+
+/// Everything a BVH build is given: obvhs's PLOC and reinsertion parameters (pre-splitting is not
+/// used) and the collapse.
+#[derive(Clone, Copy, Debug)]
+pub struct BuildSettings {
+    pub params: BvhBuildParams,
+    pub collapse: Collapse,
 }
 
 /// Hits with a ray parameter (= mass) below this are ignored: the ray tracer's near plane in mass.
@@ -145,46 +170,58 @@ fn is_degenerate(vertices: &[Vec3; 3]) -> bool {
 /// all its merge costs tie, so each pass merges a single pair (50 000 such triangles: 8.8 s).
 const MAX_TIED_BOXES: usize = 32;
 
-/// The CwBvh of some primitives, normally by `build`. When many share one bounding box, the build
-/// order is found on boxes shifted by tiny distinct offsets (which breaks PLOC's ties) and every
-/// node is then refitted to the true boxes, so the tree is as valid as a normal build.
-fn build_bvh<T: Boundable>(
-    prims: &[T],
-    params: BvhBuildParams,
-    build: impl FnOnce(&[T]) -> CwBvh,
-) -> CwBvh {
+/// The CwBvh of some primitives: PLOC over their boxes, reinsertion, then the collapse. When many
+/// share one bounding box, PLOC is run on boxes shifted by tiny distinct offsets (which breaks its
+/// ties) and every node is then refitted to the true boxes, so the tree is as valid as a normal
+/// build.
+fn build_bvh<T: Boundable + Sync>(prims: &[T], settings: BuildSettings) -> CwBvh {
+    use rayon::prelude::*;
     if prims.is_empty() {
         return CwBvh::default();
     }
-    if largest_tied_box_group(prims) <= MAX_TIED_BOXES {
-        return build(prims);
-    }
-    let shifted: Vec<Aabb> = prims
-        .iter()
-        .enumerate()
-        .map(|(i, t)| {
-            let b = t.aabb();
-            let size = (b.max - b.min).max_element().max(f32::MIN_POSITIVE);
-            let offset = tie_breaking_offset(i as u64) * (1e-3 * size);
-            Aabb::new(b.min + offset, b.max + offset)
-        })
-        .collect();
+    let params = settings.params;
+    let boxes: Vec<Aabb> = prims.par_iter().map(Boundable::aabb).collect();
+    let tied = largest_tied_box_group(&boxes) > MAX_TIED_BOXES;
+    let shifted: Vec<Aabb> = if tied {
+        boxes
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let size = (b.max - b.min).max_element().max(f32::MIN_POSITIVE);
+                let offset = tie_breaking_offset(i as u64) * (1e-3 * size);
+                Aabb::new(b.min + offset, b.max + offset)
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let ploc_boxes = if tied { &shifted } else { &boxes };
     let indices = (0..prims.len() as u32).collect();
     let mut bvh2 = PlocBuilder::with_capacity(prims.len()).build(
         params.ploc_search_distance,
-        &shifted,
+        ploc_boxes,
         indices,
         params.sort_precision,
         params.search_depth_threshold,
     );
-    bvh2.init_primitives_to_nodes_if_uninit();
-    for (i, p) in prims.iter().enumerate() {
-        let leaf = bvh2.primitives_to_nodes[i] as usize;
-        bvh2.nodes[leaf].set_aabb(p.aabb());
+    if tied {
+        bvh2.init_primitives_to_nodes_if_uninit();
+        for (i, b) in boxes.iter().enumerate() {
+            let leaf = bvh2.primitives_to_nodes[i] as usize;
+            bvh2.nodes[leaf].set_aabb(*b);
+        }
+        bvh2.refit_all();
     }
-    bvh2.refit_all();
     ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
-    bvh2_to_cwbvh(&bvh2, params.max_prims_per_leaf.clamp(1, 3), true, false)
+    match settings.collapse {
+        Collapse::LargestChild => collapse::collapse(&bvh2),
+        Collapse::SurfaceArea => bvh2_to_cwbvh(
+            &bvh2,
+            params.max_prims_per_leaf.clamp(1, collapse::MAX_LEAF),
+            true,
+            false,
+        ),
+    }
 }
 
 /// SplitMix64 (Steele, Lea and Flood 2014): the `i`-th output of the generator seeded with 0,
@@ -203,15 +240,14 @@ fn tie_breaking_offset(i: u64) -> Vec3A {
     Vec3A::new(unit(z), unit(z >> 16), unit(z >> 32))
 }
 
-/// The largest number of primitives sharing one bounding box (by a hash of its bits).
-fn largest_tied_box_group<T: Boundable>(prims: &[T]) -> usize {
+/// The largest number of boxes that are identical (by a hash of their bits).
+fn largest_tied_box_group(boxes: &[Aabb]) -> usize {
     use rayon::prelude::*;
     use std::hash::{BuildHasher, BuildHasherDefault};
     let hasher = BuildHasherDefault::<KeyHasher>::default();
-    let mut hashes: Vec<u64> = prims
+    let mut hashes: Vec<u64> = boxes
         .par_iter()
-        .map(|p| {
-            let b = p.aabb();
+        .map(|b| {
             hasher.hash_one([b.min.to_array(), b.max.to_array()].map(|v| v.map(f32::to_bits)))
         })
         .collect();
@@ -225,54 +261,62 @@ fn largest_tied_box_group<T: Boundable>(prims: &[T]) -> usize {
 
 /// A cheap screen for repeated triangles: sort a 64-bit hash of each triangle's position key and
 /// look for equal neighbours (the exact check then runs only when one is found).
-fn may_have_duplicates(mesh: &Mesh) -> bool {
+fn may_have_duplicates(tris: &[Triangle]) -> bool {
     use rayon::prelude::*;
     use std::hash::{BuildHasher, BuildHasherDefault};
     let hasher = BuildHasherDefault::<KeyHasher>::default();
-    let mut hashes: Vec<u64> = (0..mesh.triangles.len())
-        .into_par_iter()
-        .map(|i| hasher.hash_one(position_key(&mesh.triangle_vertices(i))))
+    let mut hashes: Vec<u64> = tris
+        .par_iter()
+        .map(|t| hasher.hash_one(position_key(t)))
         .collect();
     hashes.par_sort_unstable();
     hashes.windows(2).any(|pair| pair[0] == pair[1])
 }
 
+/// The triangles (with their mesh indices) without repeats of an earlier one's three positions.
+fn without_duplicates(ids: Vec<u32>, tris: Vec<Triangle>) -> (Vec<u32>, Vec<Triangle>) {
+    let mut seen: HashSet<_, BuildHasherDefault<KeyHasher>> = HashSet::default();
+    ids.into_iter()
+        .zip(tris)
+        .filter(|(_, t)| seen.insert(position_key(t)))
+        .unzip()
+}
+
 /// The three vertex positions of a triangle as bits, in a canonical (sorted) order.
-fn position_key(vertices: &[Vec3; 3]) -> [[u32; 3]; 3] {
-    let mut key = vertices.map(|v| v.to_array().map(f32::to_bits));
+fn position_key(t: &Triangle) -> [[u32; 3]; 3] {
+    let mut key = [t.v0, t.v1, t.v2].map(|v| v.to_array().map(f32::to_bits));
     key.sort_unstable();
     key
 }
 
 impl Blas {
     /// Builds the BLAS of a mesh, leaving degenerate and duplicate triangles out.
-    pub fn build(mesh: &Mesh, params: BvhBuildParams) -> Self {
-        let mut seen: HashSet<_, BuildHasherDefault<KeyHasher>> = HashSet::default();
-        let check_duplicates = may_have_duplicates(mesh);
-        let (mut degenerate, mut duplicates) = (0, 0);
-        let mut ids = Vec::with_capacity(mesh.triangles.len());
-        let mut tris = Vec::with_capacity(mesh.triangles.len());
-        for i in 0..mesh.triangles.len() {
-            let vertices = mesh.triangle_vertices(i);
-            if is_degenerate(&vertices) {
-                degenerate += 1;
-            } else if check_duplicates && !seen.insert(position_key(&vertices)) {
-                duplicates += 1;
-            } else {
+    pub fn build(mesh: &Mesh, settings: BuildSettings) -> Self {
+        use rayon::prelude::*;
+        let (ids, tris): (Vec<u32>, Vec<Triangle>) = (0..mesh.triangles.len() as u32)
+            .into_par_iter()
+            .filter_map(|i| {
+                let vertices = mesh.triangle_vertices(i as usize);
                 let [v0, v1, v2] = vertices.map(Vec3A::from);
-                ids.push(i as u32);
-                tris.push(Triangle { v0, v1, v2 });
-            }
-        }
-        let bvh = build_bvh(&tris, params, |tris| {
-            build_cwbvh_from_tris(tris, params, &mut Duration::default())
-        });
-        let order = bvh.primitive_indices.iter().map(|&p| p as usize);
-        let triangles = order
-            .clone()
-            .map(|p| [tris[p].v0, tris[p].v1, tris[p].v2])
-            .collect();
-        let triangle_ids = order.map(|p| ids[p]).collect();
+                (!is_degenerate(&vertices)).then_some((i, Triangle { v0, v1, v2 }))
+            })
+            .unzip();
+        let degenerate = mesh.triangles.len() - tris.len();
+        let (ids, tris) = if may_have_duplicates(&tris) {
+            without_duplicates(ids, tris)
+        } else {
+            (ids, tris)
+        };
+        let duplicates = mesh.triangles.len() - degenerate - tris.len();
+        let bvh = build_bvh(&tris, settings);
+        let (triangles, triangle_ids) = bvh
+            .primitive_indices
+            .par_iter()
+            .map(|&p| {
+                let t = &tris[p as usize];
+                ([t.v0, t.v1, t.v2], ids[p as usize])
+            })
+            .unzip();
         Self {
             bvh,
             triangles,
@@ -367,12 +411,12 @@ pub struct Accel {
 
 impl Accel {
     /// Builds one BLAS per mesh and the TLAS over the instances' world bounds.
-    pub fn build(scene: &Scene, params: BvhBuildParams) -> Self {
+    pub fn build(scene: &Scene, settings: BuildSettings) -> Self {
         use rayon::prelude::*;
         let blases = scene
             .meshes
             .par_iter()
-            .map(|mesh| Blas::build(mesh, params))
+            .map(|mesh| Blas::build(mesh, settings))
             .collect();
         let instances = scene
             .instances
@@ -388,9 +432,7 @@ impl Accel {
             .iter()
             .map(|inst| world_bounds(mesh_bounds[inst.mesh], &inst.transform))
             .collect();
-        let tlas = build_bvh(&bounds, params, |bounds| {
-            build_cwbvh(bounds, params, &mut Duration::default())
-        });
+        let tlas = build_bvh(&bounds, settings);
         Self {
             blases,
             instances,

@@ -195,7 +195,7 @@ pub fn measure(
     let triangles = scene.instanced_triangle_count();
     let unique_triangles: usize = scene.meshes.iter().map(|m| m.triangles.len()).sum();
     let start = Instant::now();
-    let accel = Accel::build(scene, bvh.params());
+    let accel = Accel::build(scene, bvh.settings());
     let build_ms = start.elapsed().as_secs_f64() * 1e3;
     let hidden = ProgressBar::hidden();
     let trace_ms = median_ms(repeat, || {

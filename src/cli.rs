@@ -382,7 +382,7 @@ fn make_image(scene: &Scene, method: Method, input: &SceneArgs) -> Image {
     match method {
         Method::RayTrace => {
             let start = Instant::now();
-            let accel = Accel::build(scene, input.bvh.params());
+            let accel = Accel::build(scene, input.bvh.settings());
             let build_ms = milliseconds(start);
             for warning in accel.warnings(scene) {
                 eprintln!("warning: {warning}");

@@ -85,7 +85,7 @@ impl<'a> Shader<'a> {
 mod tests {
     use super::*;
     use crate::accel::WorldRay;
-    use obvhs::BvhBuildParams;
+    use crate::accel::BvhQuality;
     use std::path::Path;
 
     fn scene(name: &str) -> Scene {
@@ -109,7 +109,7 @@ mod tests {
             "rolled_camera.toml",
         ] {
             let scene = scene(name);
-            let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+            let accel = Accel::build(&scene, BvhQuality::Fast.settings());
             let film = render(&scene, &accel, &ProgressBar::hidden());
             let camera = &scene.camera;
             let mut checked = 0;

@@ -121,7 +121,7 @@ fn rng() -> TestRng {
 }
 
 fn assert_bvh_equals_brute_force(scene: &Scene, rays: &[WorldRay]) {
-    let reference = Accel::build(scene, BvhBuildParams::fastest_build());
+    let reference = Accel::build(scene, BvhQuality::Fast.settings());
     let expected: Vec<Option<Hit>> = rays
         .iter()
         .map(|r| reference.intersect_brute_force(r))
@@ -133,9 +133,15 @@ fn assert_bvh_equals_brute_force(scene: &Scene, rays: &[WorldRay]) {
         rays.len()
     );
     for (name, params) in PRESETS {
-        let accel = Accel::build(scene, params);
-        for (ray, want) in rays.iter().zip(&expected) {
-            assert_eq!(accel.intersect(ray), *want, "preset {name}, ray {ray:?}");
+        for collapse in [Collapse::LargestChild, Collapse::SurfaceArea] {
+            let accel = Accel::build(scene, BuildSettings { params, collapse });
+            for (ray, want) in rays.iter().zip(&expected) {
+                assert_eq!(
+                    accel.intersect(ray),
+                    *want,
+                    "preset {name}, {collapse:?}, ray {ray:?}"
+                );
+            }
         }
     }
 }
@@ -164,7 +170,7 @@ fn every_instance_of_a_tlas_leaf_is_found() {
         })
         .collect();
     let scene = scene_of(meshes, instances);
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     for i in 0..16u32 {
         let ray = WorldRay {
             origin: DVec3::new(f64::from(i) * 3.0, 0.0, 10.0),
@@ -195,7 +201,7 @@ fn hit_reports_t_barycentrics_and_obj_order() {
         color: None,
     };
     let scene = scene_of(vec![tri], vec![instance]);
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     let hit = accel
         .intersect(&WorldRay {
             origin: DVec3::new(-0.5, -0.5, 0.0),
@@ -234,7 +240,7 @@ fn rays_through_shared_vertices_and_edges_never_leak() {
         color: None,
     }];
     let scene = scene_of(vec![sphere], instances);
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     let eyes = [
         DVec3::new(0.2, 0.1, -0.1),
         DVec3::new(3.0, 4.0, 5.0),
@@ -274,7 +280,7 @@ fn camera_inside_closed_mesh_covers_every_pixel() {
             color: None,
         }],
     );
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     let camera = Camera::new(
         DVec3::new(0.1, 0.2, 0.3),
         Quaternion::IDENTITY,
@@ -297,7 +303,7 @@ fn camera_inside_closed_mesh_covers_every_pixel() {
 #[test]
 fn empty_scene_misses_everything() {
     let scene = scene_of(vec![], vec![]);
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     assert_eq!(
         accel.intersect(&WorldRay {
             origin: DVec3::ZERO,
@@ -341,7 +347,12 @@ fn deep_bvh_of_overlapping_triangles_is_traversed_fully() {
             color: None,
         }],
     );
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    // obvhs's surface-area collapse builds the deeper tree here (the largest-child collapse: 34).
+    let settings = BuildSettings {
+        params: BvhBuildParams::very_fast_build(),
+        collapse: Collapse::SurfaceArea,
+    };
+    let accel = Accel::build(&scene, settings);
     let depth = cwbvh_depth(&accel.blases[0].bvh);
     assert!(
         depth > 48,
@@ -397,7 +408,7 @@ fn axis_parallel_rays_hit_boxes_they_start_inside() {
             color: None,
         }],
     );
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     for direction in [
         DVec3::X,
         DVec3::NEG_X,
@@ -455,7 +466,7 @@ fn packets_equal_single_rays_on_every_scene() {
     scenes.push(many_instances(150, &mut rng()));
     for mut scene in scenes {
         scene.set_resolution(157, 93);
-        let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+        let accel = Accel::build(&scene, BvhQuality::Fast.settings());
         let camera = &scene.camera;
         let mut compared = 0;
         for tile in crate::film::tiles(camera.width, camera.height) {
@@ -492,7 +503,7 @@ fn negative_zero_direction_components_do_not_cull() {
             color: None,
         }],
     );
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     for direction in [
         DVec3::new(-0.0, -0.0, -1.0),
         DVec3::new(0.0, -0.0, -1.0),
@@ -530,13 +541,13 @@ fn triangles_sharing_one_bounding_box_build_a_valid_bvh() {
             color: None,
         }],
     );
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
-    let tris: Vec<Triangle> = accel.blases[0]
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
+    let boxes: Vec<Aabb> = accel.blases[0]
         .triangles
         .iter()
-        .map(|&[v0, v1, v2]| Triangle { v0, v1, v2 })
+        .map(|&[v0, v1, v2]| Triangle { v0, v1, v2 }.aabb())
         .collect();
-    assert!(largest_tied_box_group(&tris) > MAX_TIED_BOXES);
+    assert!(largest_tied_box_group(&boxes) > MAX_TIED_BOXES);
     let rays = random_rays(&scene, 400, &mut rng);
     let hits = rays
         .iter()
@@ -568,7 +579,7 @@ fn identically_placed_instances_build_a_valid_tlas() {
         })
         .collect();
     let scene = scene_of(vec![cube], instances);
-    let accel = Accel::build(&scene, BvhBuildParams::very_fast_build());
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     let rays = random_rays(&scene, 200, &mut rng);
     for ray in &rays {
         assert_eq!(accel.intersect(ray), accel.intersect_brute_force(ray));
