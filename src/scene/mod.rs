@@ -25,6 +25,7 @@
 
 pub mod builtin;
 mod obj;
+mod plain_obj;
 mod spec;
 
 use crate::camera::Camera;
@@ -227,19 +228,27 @@ impl Scene {
 }
 
 fn world_bounds(meshes: &[Mesh], instances: &[Instance]) -> (DVec3, DVec3) {
-    let mut lo = DVec3::splat(f64::INFINITY);
-    let mut hi = DVec3::splat(f64::NEG_INFINITY);
-    for inst in instances {
-        let mesh = &meshes[inst.mesh];
-        for &v in mesh.triangles.iter().flatten() {
-            let p = inst
-                .transform
-                .world_from_local_point(mesh.positions[v as usize].as_dvec3());
-            lo = lo.min(p);
-            hi = hi.max(p);
-        }
-    }
-    (lo, hi)
+    use rayon::prelude::*;
+    let empty = || (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    let union = |(lo, hi): (DVec3, DVec3), (a, b): (DVec3, DVec3)| (lo.min(a), hi.max(b));
+    // min and max are exact, so the parallel reduction is the same at any thread count.
+    instances
+        .iter()
+        .map(|inst| {
+            let mesh = &meshes[inst.mesh];
+            mesh.triangles
+                .par_iter()
+                .fold(empty, |bounds, triangle| {
+                    triangle.iter().fold(bounds, |(lo, hi), &v| {
+                        let p = inst
+                            .transform
+                            .world_from_local_point(mesh.positions[v as usize].as_dvec3());
+                        (lo.min(p), hi.max(p))
+                    })
+                })
+                .reduce(empty, union)
+        })
+        .fold(empty(), union)
 }
 
 /// A camera that frames the scene's bounding box: it looks at the box centre from the front, a

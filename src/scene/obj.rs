@@ -1,11 +1,11 @@
 //! OBJ/MTL meshes through tobj (triangulated), with checks that locate problems by file and line.
 
-use super::{Mesh, SceneError, MAX_COORDINATE};
+use super::{plain_obj, Mesh, SceneError, MAX_COORDINATE};
 use glam::Vec3;
 use std::path::Path;
 
 /// tobj's options: triangulate polygons, keep OBJ face order, drop points and lines.
-const LOAD_OPTIONS: tobj::LoadOptions = tobj::LoadOptions {
+pub(super) const LOAD_OPTIONS: tobj::LoadOptions = tobj::LoadOptions {
     single_index: false,
     triangulate: true,
     ignore_points: true,
@@ -16,7 +16,8 @@ const LOAD_OPTIONS: tobj::LoadOptions = tobj::LoadOptions {
 const DEFAULT_COLOR: Vec3 = Vec3::splat(0.8);
 
 /// Loads an OBJ as one mesh (all its objects and groups merged, in file order); each triangle takes
-/// the `Kd` of its object's material, else grey.
+/// the `Kd` of its object's material, else grey. A plain file (positions and faces only) is read
+/// in parallel by [`plain_obj::read`], which gives what tobj would; any other file goes to tobj.
 pub fn load(path: &Path, name: &str, warnings: &mut Vec<String>) -> Result<Mesh, SceneError> {
     if !path.is_file() {
         let what = if path.exists() {
@@ -29,6 +30,16 @@ pub fn load(path: &Path, name: &str, warnings: &mut Vec<String>) -> Result<Mesh,
             "file",
             format!("mesh '{name}': the OBJ {what}"),
         ));
+    }
+    if let Some((positions, triangles)) = std::fs::read(path).ok().and_then(|b| plain_obj::read(&b))
+    {
+        return Ok(Mesh {
+            name: name.to_string(),
+            positions,
+            triangles,
+            color: DEFAULT_COLOR,
+            triangle_colors: Vec::new(),
+        });
     }
     let (models, materials) =
         tobj::load_obj(path, &LOAD_OPTIONS).map_err(|e| obj_error(path, e))?;

@@ -1,0 +1,216 @@
+//! A parallel reader for plain OBJ files — only positions (`v x y z`) and faces of plain vertex
+//! numbers (`f 1 2 3 …`, relative ones included), besides comments and ignored keywords — that
+//! gives exactly the mesh tobj gives (fan triangulation, vertices renumbered in order of first use).
+//! Anything else (texture coordinates, normals, groups, materials, `v` with w or colours, `/` in a
+//! face, a malformed or out-of-range number) returns `None`, and tobj reads the file instead, with
+//! its own diagnostics. Large scanned or exported meshes are mostly plain; tobj reads them on one
+//! thread.
+
+use glam::Vec3;
+use rayon::prelude::*;
+use std::str::FromStr;
+
+/// A face corner as read: an absolute vertex index, or one relative to the vertices that the
+/// chunk had read before it (resolved once every chunk's vertex count is known).
+#[derive(Clone, Copy)]
+enum Corner {
+    Absolute(usize),
+    /// `k` vertices after the chunk's first (negative: before it).
+    FromChunkStart(isize),
+}
+
+/// What one chunk of lines holds.
+#[derive(Default)]
+struct Chunk {
+    positions: Vec<Vec3>,
+    triangles: Vec<[Corner; 3]>,
+}
+
+/// The positions (in order of first use) and triangles of a plain OBJ, or `None` if the file is
+/// not plain or has an error (then tobj, which reports errors, reads it).
+pub fn read(bytes: &[u8]) -> Option<(Vec<Vec3>, Vec<[u32; 3]>)> {
+    let chunks: Vec<Chunk> = line_chunks(bytes, 1 << 20)
+        .par_iter()
+        .map(|lines| parse_chunk(std::str::from_utf8(lines).ok()?))
+        .collect::<Option<_>>()?;
+    let mut starts = Vec::with_capacity(chunks.len());
+    let mut total = 0usize;
+    for chunk in &chunks {
+        starts.push(total);
+        total += chunk.positions.len();
+    }
+    let resolve = |corner: Corner, start: usize| match corner {
+        Corner::Absolute(i) => (i < total).then_some(i),
+        Corner::FromChunkStart(k) => {
+            let i = start as isize + k;
+            (i >= 0 && (i as usize) < total).then_some(i as usize)
+        }
+    };
+    let triangles: Vec<[usize; 3]> = chunks
+        .par_iter()
+        .zip(&starts)
+        .map(|(chunk, &start)| {
+            chunk
+                .triangles
+                .iter()
+                .map(|t| {
+                    let [a, b, c] = *t;
+                    Some([resolve(a, start)?, resolve(b, start)?, resolve(c, start)?])
+                })
+                .collect::<Option<Vec<_>>>()
+        })
+        .collect::<Option<Vec<Vec<_>>>>()?
+        .concat();
+    if triangles.is_empty() || total > u32::MAX as usize {
+        return None;
+    }
+    let all_positions: Vec<Vec3> = chunks.into_iter().flat_map(|c| c.positions).collect();
+    Some(renumber_by_first_use(&all_positions, &triangles))
+}
+
+/// Splits the file into pieces of about `size` bytes that end at line ends.
+fn line_chunks(bytes: &[u8], size: usize) -> Vec<&[u8]> {
+    let mut chunks = Vec::new();
+    let mut rest = bytes;
+    while !rest.is_empty() {
+        let end = if rest.len() <= size {
+            rest.len()
+        } else {
+            rest[size..]
+                .iter()
+                .position(|&b| b == b'\n')
+                .map_or(rest.len(), |p| size + p + 1)
+        };
+        let (chunk, tail) = rest.split_at(end);
+        chunks.push(chunk);
+        rest = tail;
+    }
+    chunks
+}
+
+/// Parses the lines of one chunk the way tobj does (`split_whitespace`, `f32`/`isize` from_str);
+/// `None` on anything outside the plain subset.
+fn parse_chunk(text: &str) -> Option<Chunk> {
+    let mut chunk = Chunk::default();
+    let mut corners = Vec::new();
+    for line in text.lines() {
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("v") => {
+                let mut xyz = [0f32; 3];
+                for value in &mut xyz {
+                    *value = f32::from_str(words.next()?).ok()?;
+                }
+                if words.next().is_some() {
+                    return None;
+                }
+                chunk.positions.push(Vec3::from_array(xyz));
+            }
+            Some("f") => {
+                corners.clear();
+                for word in words {
+                    let x = isize::from_str(word).ok()?;
+                    corners.push(match x {
+                        0 => return None,
+                        x if x > 0 => Corner::Absolute(x as usize - 1),
+                        x => Corner::FromChunkStart(chunk.positions.len() as isize + x),
+                    });
+                }
+                if corners.len() < 3 {
+                    return None;
+                }
+                // tobj's fan: (a, b, c), (a, c, d), …
+                for pair in corners[1..].windows(2) {
+                    chunk.triangles.push([corners[0], pair[0], pair[1]]);
+                }
+            }
+            Some("vt" | "vn" | "l" | "o" | "g" | "mtllib" | "usemtl") => return None,
+            _ => {}
+        }
+    }
+    Some(chunk)
+}
+
+/// tobj's numbering: each vertex gets the next index where a triangle first uses it.
+fn renumber_by_first_use(positions: &[Vec3], triangles: &[[usize; 3]]) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let mut new_index = vec![u32::MAX; positions.len()];
+    let mut used = Vec::new();
+    let renumbered = triangles
+        .iter()
+        .map(|t| {
+            t.map(|v| {
+                if new_index[v] == u32::MAX {
+                    new_index[v] = used.len() as u32;
+                    used.push(positions[v]);
+                }
+                new_index[v]
+            })
+        })
+        .collect();
+    (used, renumbered)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    /// tobj's positions and triangles of an OBJ text, as our loader merges them.
+    fn tobj_mesh(text: &str) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+        let mut file = tempfile::NamedTempFile::new().unwrap();
+        file.write_all(text.as_bytes()).unwrap();
+        let (models, _) = tobj::load_obj(file.path(), &super::super::obj::LOAD_OPTIONS).unwrap();
+        assert_eq!(models.len(), 1);
+        let mesh = &models[0].mesh;
+        let positions = mesh.positions.chunks(3).map(Vec3::from_slice).collect();
+        let triangles = mesh.indices.chunks(3).map(|t| [t[0], t[1], t[2]]).collect();
+        (positions, triangles)
+    }
+
+    /// On plain files (split across chunks, with relative indices, polygons, forward references,
+    /// unused vertices, comments and CRLF) the result is tobj's, exactly.
+    #[test]
+    fn plain_files_read_as_tobj_reads_them() {
+        let mut text = String::from("# a comment\r\ns 1\n");
+        for i in 0..3000 {
+            let x = i as f32 * 0.37;
+            text += &format!("v {x} {} -{}e-3\r\n", x.sin(), i % 17);
+            if i % 3 == 2 {
+                text += "f -1 -2 -3\n";
+            }
+            if i % 7 == 6 {
+                text += &format!("f {} {} {} {} {}\n", i - 4, i - 2, i + 1, i + 3, i - 5);
+            }
+        }
+        text += "f 1 2999 3000\nv 5 5 5\n";
+        let bytes = text.as_bytes();
+        let chunked: Vec<Chunk> = line_chunks(bytes, 997)
+            .iter()
+            .map(|c| parse_chunk(std::str::from_utf8(c).unwrap()).unwrap())
+            .collect();
+        assert!(chunked.len() > 50, "the text must span many chunks");
+        assert_eq!(read(bytes), Some(tobj_mesh(&text)));
+    }
+
+    /// Files outside the plain subset, or with errors, are left to tobj.
+    #[test]
+    fn other_files_are_left_to_tobj() {
+        for text in [
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\n",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/1 2/1 3/1\n",
+            "o thing\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+            "mtllib a.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+            "v 0 0 0 2\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+            "v 0 0 x\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -4 1 2\n",
+            "v 0 0 0\nv 1 0 0\nf 1 2\n",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\n",
+            "",
+        ] {
+            assert_eq!(read(text.as_bytes()), None, "{text:?}");
+        }
+        assert_eq!(read(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n\xff\n"), None);
+    }
+}
