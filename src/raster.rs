@@ -240,15 +240,19 @@ fn row_span(v: &[ScreenVertex; 3], py: f64, first: u32, last: u32) -> Option<(u3
     (first_px <= last_px).then(|| (first_px as u32, last_px as u32))
 }
 
+/// Rows of a triangle spanning fewer pixel columns than this are not narrowed by [`row_span`].
+const NARROW: u32 = 4;
+
 /// Triangles per parallel chunk of the set-up.
 const SETUP_CHUNK: usize = 4096;
 
-/// Every instance's triangles, clipped and projected, in (instance, triangle) order. Vertices
-/// are projected once each; a triangle wholly in front of the near plane takes them as they are,
-/// one that crosses it is clipped in mass first.
-fn setup(scene: &Scene) -> Vec<ScreenTriangle> {
+/// Every instance's triangles, clipped and projected, in (instance, triangle) order, in pieces of
+/// up to `SETUP_CHUNK` mesh triangles (never gathered into one frame-sized array). Vertices are
+/// projected once each; a triangle wholly in front of the near plane takes them as they are, one
+/// that crosses it is clipped in mass first.
+fn setup(scene: &Scene) -> Vec<Vec<ScreenTriangle>> {
     let camera = &scene.camera;
-    let mut out = Vec::new();
+    let mut pieces = Vec::new();
     for (index, instance) in scene.instances.iter().enumerate() {
         let mesh = &scene.meshes[instance.mesh];
         let project = |p: &glam::Vec3| {
@@ -259,11 +263,11 @@ fn setup(scene: &Scene) -> Vec<ScreenTriangle> {
             .par_iter()
             .map(|mp| screen_vertex(camera, mp))
             .collect();
-        let triangles: Vec<ScreenTriangle> = mesh
+        let instance_pieces: Vec<Vec<ScreenTriangle>> = mesh
             .triangles
             .par_chunks(SETUP_CHUNK)
             .enumerate()
-            .flat_map_iter(|(chunk, triangles)| {
+            .map(|(chunk, triangles)| {
                 let mut local = Vec::with_capacity(triangles.len());
                 for (k, triangle) in triangles.iter().enumerate() {
                     let primitive = (chunk * SETUP_CHUNK + k) as u32;
@@ -275,12 +279,19 @@ fn setup(scene: &Scene) -> Vec<ScreenTriangle> {
                         screen_triangles(camera, &polygon, index as u32, primitive, &mut local);
                     }
                 }
-                local.into_iter()
+                local
             })
             .collect();
-        out.extend(triangles);
+        pieces.extend(instance_pieces);
     }
-    out
+    pieces
+}
+
+/// A screen triangle by its piece of the set-up and its place there.
+#[derive(Clone, Copy, Debug)]
+struct TriangleRef {
+    piece: u32,
+    index: u32,
 }
 
 /// The nearest surface found so far at a pixel: mass, then (instance, primitive) to break ties
@@ -302,25 +313,31 @@ impl Fragment {
 /// coverage follows the fill rule and each pixel keeps the least `(mass, instance, primitive)`.
 pub fn rasterize(scene: &Scene, progress: &ProgressBar) -> Film {
     let camera = &scene.camera;
-    let triangles = setup(scene);
-    let bins = bin(&triangles, camera.width, camera.height);
+    let pieces = setup(scene);
+    let bins = bin(&pieces, camera.width, camera.height);
     let tiles_across = camera.width.div_ceil(TILE) as usize;
     let shader = Shader::new(scene);
     Film::from_tiles(camera.width, camera.height, progress, |tile| {
         let bin = &bins[(tile.y0 / TILE) as usize * tiles_across + (tile.x0 / TILE) as usize];
-        rasterize_tile(&shader, camera, &triangles, bin, tile)
+        rasterize_tile(&shader, camera, &pieces, bin, tile)
     })
 }
 
-/// Triangle indices per tile, row-major over tiles.
-fn bin(triangles: &[ScreenTriangle], width: u32, height: u32) -> Vec<Vec<u32>> {
+/// The triangles overlapping each tile, row-major over tiles.
+fn bin(pieces: &[Vec<ScreenTriangle>], width: u32, height: u32) -> Vec<Vec<TriangleRef>> {
     let tiles_across = width.div_ceil(TILE) as usize;
     let mut bins = vec![Vec::new(); tiles_across * height.div_ceil(TILE) as usize];
-    for (index, t) in triangles.iter().enumerate() {
-        let (i0, j0, i1, j1) = t.bounds;
-        for ty in j0 / TILE..=j1 / TILE {
-            for tx in i0 / TILE..=i1 / TILE {
-                bins[ty as usize * tiles_across + tx as usize].push(index as u32);
+    for (piece, triangles) in pieces.iter().enumerate() {
+        for (index, t) in triangles.iter().enumerate() {
+            let (i0, j0, i1, j1) = t.bounds;
+            let reference = TriangleRef {
+                piece: piece as u32,
+                index: index as u32,
+            };
+            for ty in j0 / TILE..=j1 / TILE {
+                for tx in i0 / TILE..=i1 / TILE {
+                    bins[ty as usize * tiles_across + tx as usize].push(reference);
+                }
             }
         }
     }
@@ -330,23 +347,28 @@ fn bin(triangles: &[ScreenTriangle], width: u32, height: u32) -> Vec<Vec<u32>> {
 fn rasterize_tile(
     shader: &Shader,
     camera: &Camera,
-    triangles: &[ScreenTriangle],
-    bin: &[u32],
+    pieces: &[Vec<ScreenTriangle>],
+    bin: &[TriangleRef],
     tile: Tile,
 ) -> Vec<Sample> {
     let tile_width = (tile.x1 - tile.x0) as usize;
     let mut nearest: Vec<Option<Fragment>> = vec![None; tile.len()];
-    for &index in bin {
-        let t = &triangles[index as usize];
+    for reference in bin {
+        let t = &pieces[reference.piece as usize][reference.index as usize];
         let (i0, j0, i1, j1) = t.bounds;
         let [a, b, c] = &t.vertices;
         let owns = [owns_edge(b, c), owns_edge(c, a), owns_edge(a, b)];
         let edges = [Edge::new(b, c), Edge::new(c, a), Edge::new(a, b)];
         for j in j0.max(tile.y0)..=j1.min(tile.y1 - 1) {
             let py = f64::from(j) + 0.5;
-            let Some((first, last)) =
-                row_span(&t.vertices, py, i0.max(tile.x0), i1.min(tile.x1 - 1))
-            else {
+            let (first, last) = (i0.max(tile.x0), i1.min(tile.x1 - 1));
+            // Narrow triangles (most of a dense mesh) test their few pixels directly.
+            let span = if last - first < NARROW {
+                Some((first, last))
+            } else {
+                row_span(&t.vertices, py, first, last)
+            };
+            let Some((first, last)) = span else {
                 continue;
             };
             for i in first..=last {
