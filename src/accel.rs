@@ -170,18 +170,32 @@ fn is_degenerate(vertices: &[Vec3; 3]) -> bool {
 /// all its merge costs tie, so each pass merges a single pair (50 000 such triangles: 8.8 s).
 const MAX_TIED_BOXES: usize = 32;
 
+/// Primitive bounding boxes with the size of their largest group of identical boxes.
+struct PrimitiveBoxes {
+    boxes: Vec<Aabb>,
+    largest_tie: usize,
+}
+
+impl PrimitiveBoxes {
+    fn of<T: Boundable + Sync>(prims: &[T]) -> Self {
+        use rayon::prelude::*;
+        let boxes: Vec<Aabb> = prims.par_iter().map(Boundable::aabb).collect();
+        let largest_tie = largest_tied_box_group(&boxes);
+        Self { boxes, largest_tie }
+    }
+}
+
 /// The CwBvh of some primitives: PLOC over their boxes, reinsertion, then the collapse. When many
 /// share one bounding box, PLOC is run on boxes shifted by tiny distinct offsets (which breaks its
 /// ties) and every node is then refitted to the true boxes, so the tree is as valid as a normal
 /// build.
-fn build_bvh<T: Boundable + Sync>(prims: &[T], settings: BuildSettings) -> CwBvh {
-    use rayon::prelude::*;
-    if prims.is_empty() {
+fn build_bvh(prims: &PrimitiveBoxes, settings: BuildSettings) -> CwBvh {
+    let boxes = &prims.boxes;
+    if boxes.is_empty() {
         return CwBvh::default();
     }
     let params = settings.params;
-    let boxes: Vec<Aabb> = prims.par_iter().map(Boundable::aabb).collect();
-    let tied = largest_tied_box_group(&boxes) > MAX_TIED_BOXES;
+    let tied = prims.largest_tie > MAX_TIED_BOXES;
     let shifted: Vec<Aabb> = if tied {
         boxes
             .iter()
@@ -195,9 +209,9 @@ fn build_bvh<T: Boundable + Sync>(prims: &[T], settings: BuildSettings) -> CwBvh
     } else {
         Vec::new()
     };
-    let ploc_boxes = if tied { &shifted } else { &boxes };
-    let indices = (0..prims.len() as u32).collect();
-    let mut bvh2 = PlocBuilder::with_capacity(prims.len()).build(
+    let ploc_boxes = if tied { &shifted } else { boxes };
+    let indices = (0..boxes.len() as u32).collect();
+    let mut bvh2 = PlocBuilder::with_capacity(boxes.len()).build(
         params.ploc_search_distance,
         ploc_boxes,
         indices,
@@ -302,13 +316,17 @@ impl Blas {
             })
             .unzip();
         let degenerate = mesh.triangles.len() - tris.len();
-        let (ids, tris) = if may_have_duplicates(&tris) {
-            without_duplicates(ids, tris)
+        // Repeated triangles have identical boxes: without a tie there is nothing to look for.
+        let mut boxes = PrimitiveBoxes::of(&tris);
+        let (ids, tris) = if boxes.largest_tie > 1 && may_have_duplicates(&tris) {
+            let (ids, tris) = without_duplicates(ids, tris);
+            boxes = PrimitiveBoxes::of(&tris);
+            (ids, tris)
         } else {
             (ids, tris)
         };
         let duplicates = mesh.triangles.len() - degenerate - tris.len();
-        let bvh = build_bvh(&tris, settings);
+        let bvh = build_bvh(&boxes, settings);
         let (triangles, triangle_ids) = bvh
             .primitive_indices
             .par_iter()
@@ -432,7 +450,7 @@ impl Accel {
             .iter()
             .map(|inst| world_bounds(mesh_bounds[inst.mesh], &inst.transform))
             .collect();
-        let tlas = build_bvh(&bounds, settings);
+        let tlas = build_bvh(&PrimitiveBoxes::of(&bounds), settings);
         Self {
             blases,
             instances,

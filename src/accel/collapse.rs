@@ -20,25 +20,64 @@ pub const MAX_LEAF: u32 = 3;
 const WIDTH: usize = 8;
 
 /// Collapses `bvh2` (PLOC's output: one primitive per binary leaf) into a CWBVH whose leaves hold
-/// up to `MAX_LEAF` primitives each.
+/// up to `MAX_LEAF` primitives each. The root's internal children are collapsed in parallel and
+/// appended in slot order, so the layout does not depend on the thread count.
 pub fn collapse(bvh2: &Bvh2) -> CwBvh {
+    use rayon::prelude::*;
     if bvh2.nodes.is_empty() {
         return CwBvh::default();
     }
-    let mut wide = CwBvh {
+    let mut wide = empty_wide(bvh2, 0);
+    let mut pending = Vec::new();
+    let children = widest_children(bvh2, 0);
+    wide.nodes[0] = encode(bvh2, 0, &children, &mut wide, &mut pending);
+    let subtrees: Vec<CwBvh> = pending
+        .par_iter()
+        .map(|&(_, binary)| collapse_subtree(bvh2, binary))
+        .collect();
+    for (&(root_slot, _), subtree) in pending.iter().zip(subtrees) {
+        append(&mut wide, root_slot, subtree);
+    }
+    wide
+}
+
+/// A CWBVH with one placeholder root for the binary subtree at `binary_index`.
+fn empty_wide(bvh2: &Bvh2, binary_index: usize) -> CwBvh {
+    CwBvh {
         nodes: vec![CwBvhNode::default()],
-        primitive_indices: Vec::with_capacity(bvh2.primitive_indices.len()),
-        total_aabb: *bvh2.nodes[0].aabb(),
+        primitive_indices: Vec::new(),
+        total_aabb: *bvh2.nodes[binary_index].aabb(),
         exact_node_aabbs: None,
         uses_spatial_splits: bvh2.uses_spatial_splits,
-    };
+    }
+}
+
+/// The collapse of the binary subtree at `binary_index` on its own (root at index 0).
+fn collapse_subtree(bvh2: &Bvh2, binary_index: usize) -> CwBvh {
+    let mut wide = empty_wide(bvh2, binary_index);
     // (wide node index, binary node index) pairs still to encode.
-    let mut pending = vec![(0usize, 0usize)];
+    let mut pending = vec![(0usize, binary_index)];
     while let Some((wide_index, binary_index)) = pending.pop() {
         let children = widest_children(bvh2, binary_index);
         wide.nodes[wide_index] = encode(bvh2, binary_index, &children, &mut wide, &mut pending);
     }
     wide
+}
+
+/// Puts a separately collapsed subtree in place: its root into the reserved slot `root_slot`, its
+/// other nodes and its primitives after the ones already there, with their indices shifted.
+fn append(wide: &mut CwBvh, root_slot: usize, subtree: CwBvh) {
+    // A subtree's children are never its root, so local index k ≥ 1 lands at node_offset + k.
+    let node_offset = wide.nodes.len() as u32 - 1;
+    let primitive_offset = wide.primitive_indices.len() as u32;
+    let shifted = |node: &CwBvhNode| CwBvhNode {
+        child_base_idx: node.child_base_idx + node_offset,
+        primitive_base_idx: node.primitive_base_idx + primitive_offset,
+        ..*node
+    };
+    wide.nodes[root_slot] = shifted(&subtree.nodes[0]);
+    wide.nodes.extend(subtree.nodes[1..].iter().map(shifted));
+    wide.primitive_indices.extend(subtree.primitive_indices);
 }
 
 /// The number of primitives under binary node `index` if it is at most `MAX_LEAF` (a leaf of the
