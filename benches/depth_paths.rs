@@ -5,8 +5,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use indicatif::ProgressBar;
-use quatrace::accel::BvhQuality;
 use quatrace::accel::Accel;
+use quatrace::accel::BvhQuality;
 use quatrace::scene::Scene;
 use std::path::Path;
 

@@ -5,8 +5,8 @@
 //! Closest hits are totally ordered by `(t, instance, primitive)`, so the answer never depends on the
 //! BVH's shape or traversal order: a brute-force loop over all triangles gives the identical hit.
 
-mod collapse;
 mod coherent;
+mod collapse;
 mod traversal;
 mod triangle;
 
@@ -21,14 +21,9 @@ use crate::scene::{face_normal, Mesh, Scene};
 use crate::transform::InstanceTransform;
 use glam::{DVec3, Vec2, Vec3, Vec3A};
 use obvhs::{
-    aabb::Aabb,
-    bvh2::reinsertion::ReinsertionOptimizer,
-    cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh,
-    cwbvh::node::CwBvhNode,
-    cwbvh::CwBvh,
-    ploc::PlocBuilder,
-    triangle::Triangle,
-    Boundable, BvhBuildParams,
+    aabb::Aabb, bvh2::reinsertion::ReinsertionOptimizer, cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh,
+    cwbvh::node::CwBvhNode, cwbvh::CwBvh, ploc::PlocBuilder, triangle::Triangle, Boundable,
+    BvhBuildParams,
 };
 use std::cell::Cell;
 use std::collections::HashSet;
@@ -261,9 +256,7 @@ fn largest_tied_box_group(boxes: &[Aabb]) -> usize {
     let hasher = BuildHasherDefault::<KeyHasher>::default();
     let mut hashes: Vec<u64> = boxes
         .par_iter()
-        .map(|b| {
-            hasher.hash_one([b.min.to_array(), b.max.to_array()].map(|v| v.map(f32::to_bits)))
-        })
+        .map(|b| hasher.hash_one([b.min.to_array(), b.max.to_array()].map(|v| v.map(f32::to_bits))))
         .collect();
     hashes.par_sort_unstable();
     hashes

@@ -406,7 +406,9 @@ fn rasterize_tile(
                 shader.shade(
                     f.instance,
                     f.primitive,
-                    shader.mesh_of(f.instance).triangle_normal(f.primitive as usize),
+                    shader
+                        .mesh_of(f.instance)
+                        .triangle_normal(f.primitive as usize),
                     camera.pixel_ray_direction(i, j),
                     f.mass,
                 )

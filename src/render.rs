@@ -68,7 +68,8 @@ impl<'a> Shader<'a> {
         let normal = self.normal_matrices[instance as usize] * local_normal;
         let instance = &scene.instances[instance as usize];
         let mesh = &scene.meshes[instance.mesh];
-        let cosine = normal.dot(direction) / (normal.length_squared() * direction.length_squared()).sqrt();
+        let cosine =
+            normal.dot(direction) / (normal.length_squared() * direction.length_squared()).sqrt();
         let light = 0.15 + 0.85 * cosine.abs() as f32;
         let color = instance
             .color
@@ -84,8 +85,8 @@ impl<'a> Shader<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::accel::WorldRay;
     use crate::accel::BvhQuality;
+    use crate::accel::WorldRay;
     use std::path::Path;
 
     fn scene(name: &str) -> Scene {

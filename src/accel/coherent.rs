@@ -106,7 +106,11 @@ impl Bounds {
         let at = |p: DVec3| {
             let mp = camera.project(p);
             let (rx, ry) = camera.raster_from_mass_point(mp).unwrap_or_default();
-            DVec3::new(mp.mass, (rx - centre.x) * mp.mass, (ry - centre.y) * mp.mass)
+            DVec3::new(
+                mp.mass,
+                (rx - centre.x) * mp.mass,
+                (ry - centre.y) * mp.mass,
+            )
         };
         let base = eye + 2.0 * camera.view_normal();
         let origin = at(base);
@@ -191,8 +195,20 @@ impl Bounds {
                     let high = (hi / min_mass[c]).max(hi / max_mass[c]);
                     pixel_range(centre + low, centre + high, start, end)
                 };
-                let (i0, i1) = span(offsets[0][c], offsets[1][c], self.centre.x, tile.x0, tile.x1);
-                let (j0, j1) = span(offsets[2][c], offsets[3][c], self.centre.y, tile.y0, tile.y1);
+                let (i0, i1) = span(
+                    offsets[0][c],
+                    offsets[1][c],
+                    self.centre.x,
+                    tile.x0,
+                    tile.x1,
+                );
+                let (j0, j1) = span(
+                    offsets[2][c],
+                    offsets[3][c],
+                    self.centre.y,
+                    tile.y0,
+                    tile.y1,
+                );
                 if i0 <= i1 && j0 <= j1 {
                     view.in_view |= 1 << c;
                     view.pixels[c] = Tile {
@@ -512,22 +528,39 @@ impl Accel {
         } = scratch;
         packet.reset(camera, block);
         let bounds = Bounds::new(camera, block);
-        traverse(&self.tlas, &bounds, packet, tlas_stack, |packet, first, count, _| {
-            for slot in first..first + count {
-                let instance = self.tlas.primitive_indices[slot];
-                let entry = &self.instances[instance as usize];
-                let local = bounds.to_local(&entry.transform);
-                local_rays.next_instance();
-                let blas = &self.blases[entry.blas];
-                traverse(&blas.bvh, &local, packet, blas_stack, |packet, first, count, pixels| {
-                    for slot in first..first + count {
-                        let triangle = TriangleRef { blas, slot, instance, entry };
-                        test_triangle(triangle, &local, pixels, packet, local_rays);
-                    }
-                    packet.refresh_farthest_t();
-                });
-            }
-        });
+        traverse(
+            &self.tlas,
+            &bounds,
+            packet,
+            tlas_stack,
+            |packet, first, count, _| {
+                for slot in first..first + count {
+                    let instance = self.tlas.primitive_indices[slot];
+                    let entry = &self.instances[instance as usize];
+                    let local = bounds.to_local(&entry.transform);
+                    local_rays.next_instance();
+                    let blas = &self.blases[entry.blas];
+                    traverse(
+                        &blas.bvh,
+                        &local,
+                        packet,
+                        blas_stack,
+                        |packet, first, count, pixels| {
+                            for slot in first..first + count {
+                                let triangle = TriangleRef {
+                                    blas,
+                                    slot,
+                                    instance,
+                                    entry,
+                                };
+                                test_triangle(triangle, &local, pixels, packet, local_rays);
+                            }
+                            packet.refresh_farthest_t();
+                        },
+                    );
+                }
+            },
+        );
     }
 }
 
@@ -549,7 +582,12 @@ fn test_triangle(
     packet: &mut Packet,
     local_rays: &mut LocalRays,
 ) {
-    let TriangleRef { blas, slot, instance, entry } = triangle;
+    let TriangleRef {
+        blas,
+        slot,
+        instance,
+        entry,
+    } = triangle;
     let vertices = &blas.triangles[slot];
     let pixels = if leaf_pixels.len() == 1 {
         leaf_pixels

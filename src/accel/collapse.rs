@@ -162,7 +162,11 @@ fn quantum(extent: Vec3A) -> Vec3A {
     Vec3A::from_array(scaled.to_array().map(|x| {
         let bits = x.to_bits();
         let exponent = bits >> 23;
-        let power = if bits & 0x7f_ffff == 0 { exponent } else { exponent + 1 };
+        let power = if bits & 0x7f_ffff == 0 {
+            exponent
+        } else {
+            exponent + 1
+        };
         f32::from_bits(power << 23)
     }))
 }
@@ -196,10 +200,16 @@ fn encode(
         let hi = ((child_box.max - aabb.min) * inv_quantum)
             .ceil()
             .clamp(Vec3A::ZERO, Vec3A::splat(255.0));
-        (node.child_min_x[slot], node.child_min_y[slot], node.child_min_z[slot]) =
-            (lo.x as u8, lo.y as u8, lo.z as u8);
-        (node.child_max_x[slot], node.child_max_y[slot], node.child_max_z[slot]) =
-            (hi.x as u8, hi.y as u8, hi.z as u8);
+        (
+            node.child_min_x[slot],
+            node.child_min_y[slot],
+            node.child_min_z[slot],
+        ) = (lo.x as u8, lo.y as u8, lo.z as u8);
+        (
+            node.child_max_x[slot],
+            node.child_max_y[slot],
+            node.child_max_z[slot],
+        ) = (hi.x as u8, hi.y as u8, hi.z as u8);
         if let Some(count) = child.leaf_count {
             // Offset in the low five bits, the count in unary in the high three.
             let unary = match count {
@@ -239,7 +249,9 @@ mod tests {
     /// The bit-level quantum is obvhs's `2^⌈log2(extent/255)⌉`.
     #[test]
     fn quantum_is_the_next_power_of_two() {
-        for extent in [1e-30f32, 1e-20, 3.0e-7, 0.5, 1.0, 255.0, 256.0, 1000.0, 7.3e12, 3e38] {
+        for extent in [
+            1e-30f32, 1e-20, 3.0e-7, 0.5, 1.0, 255.0, 256.0, 1000.0, 7.3e12, 3e38,
+        ] {
             let expected = (extent.max(1e-20) * (1.0 / 255.0)).log2().ceil().exp2();
             assert_eq!(quantum(Vec3A::splat(extent)).x, expected, "extent {extent}");
         }

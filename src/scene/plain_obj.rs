@@ -132,7 +132,10 @@ fn parse_chunk(text: &str) -> Option<Chunk> {
 }
 
 /// tobj's numbering: each vertex gets the next index where a triangle first uses it.
-fn renumber_by_first_use(positions: &[Vec3], triangles: &[[usize; 3]]) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+fn renumber_by_first_use(
+    positions: &[Vec3],
+    triangles: &[[usize; 3]],
+) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     let mut new_index = vec![u32::MAX; positions.len()];
     let mut used = Vec::new();
     let renumbered = triangles
