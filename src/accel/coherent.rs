@@ -84,6 +84,17 @@ fn pixel_range(lo: f64, hi: f64, start: u32, end: u32) -> (f64, f64) {
     (first, last)
 }
 
+/// The pixel rectangle of column range `(i0, i1)` and row range `(j0, j1)` (as from
+/// [`pixel_range`]), or `None` if either is empty.
+fn pixel_rect((i0, i1): (f64, f64), (j0, j1): (f64, f64)) -> Option<Tile> {
+    (i0 <= i1 && j0 <= j1).then(|| Tile {
+        x0: i0 as u32,
+        y0: j0 as u32,
+        x1: i1 as u32 + 1,
+        y1: j1 as u32 + 1,
+    })
+}
+
 impl Bounds {
     /// The culling functions of a pixel block in world space.
     fn new(camera: &Camera, tile: Tile) -> Self {
@@ -155,14 +166,10 @@ impl Bounds {
             (lo, hi) = (lo.min(offset), hi.max(offset));
         }
         let (lo, hi) = (lo + self.centre, hi + self.centre);
-        let (i0, i1) = pixel_range(lo.x, hi.x, tile.x0, tile.x1);
-        let (j0, j1) = pixel_range(lo.y, hi.y, tile.y0, tile.y1);
-        (i0 <= i1 && j0 <= j1).then(|| Tile {
-            x0: i0 as u32,
-            y0: j0 as u32,
-            x1: i1 as u32 + 1,
-            y1: j1 as u32 + 1,
-        })
+        pixel_rect(
+            pixel_range(lo.x, hi.x, tile.x0, tile.x1),
+            pixel_range(lo.y, hi.y, tile.y0, tile.y1),
+        )
     }
 
     /// The children of `node` that may hold a hit for a pixel centre of `tile`, with their least
@@ -195,28 +202,23 @@ impl Bounds {
                     let high = (hi / min_mass[c]).max(hi / max_mass[c]);
                     pixel_range(centre + low, centre + high, start, end)
                 };
-                let (i0, i1) = span(
+                let columns = span(
                     offsets[0][c],
                     offsets[1][c],
                     self.centre.x,
                     tile.x0,
                     tile.x1,
                 );
-                let (j0, j1) = span(
+                let rows = span(
                     offsets[2][c],
                     offsets[3][c],
                     self.centre.y,
                     tile.y0,
                     tile.y1,
                 );
-                if i0 <= i1 && j0 <= j1 {
+                if let Some(pixels) = pixel_rect(columns, rows) {
                     view.in_view |= 1 << c;
-                    view.pixels[c] = Tile {
-                        x0: i0 as u32,
-                        y0: j0 as u32,
-                        x1: i1 as u32 + 1,
-                        y1: j1 as u32 + 1,
-                    };
+                    view.pixels[c] = pixels;
                 }
             } else if !(max_mass[c] < near * (1.0 - MASS_SLACK)) {
                 straddling |= 1 << c;
