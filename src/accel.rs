@@ -165,18 +165,46 @@ fn is_degenerate(vertices: &[Vec3; 3]) -> bool {
 /// all its merge costs tie, so each pass merges a single pair (50 000 such triangles: 8.8 s).
 const MAX_TIED_BOXES: usize = 32;
 
-/// Primitive bounding boxes with the size of their largest group of identical boxes.
+/// Primitive bounding boxes, and the primitives grouped by a hash of their box's bits.
 struct PrimitiveBoxes {
     boxes: Vec<Aabb>,
-    largest_tie: usize,
+    /// `(box hash, primitive index)`, sorted: primitives with identical boxes are adjacent, in
+    /// index order.
+    by_box: Vec<(u64, u32)>,
 }
 
 impl PrimitiveBoxes {
     fn of<T: Boundable + Sync>(prims: &[T]) -> Self {
         use rayon::prelude::*;
+        use std::hash::{BuildHasher, BuildHasherDefault};
+        let hasher = BuildHasherDefault::<KeyHasher>::default();
         let boxes: Vec<Aabb> = prims.par_iter().map(Boundable::aabb).collect();
-        let largest_tie = largest_tied_box_group(&boxes);
-        Self { boxes, largest_tie }
+        let mut by_box: Vec<(u64, u32)> = boxes
+            .par_iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let bits = [b.min.to_array(), b.max.to_array()].map(|v| v.map(f32::to_bits));
+                (hasher.hash_one(bits), i as u32)
+            })
+            .collect();
+        by_box.par_sort_unstable();
+        Self { boxes, by_box }
+    }
+
+    /// The groups of two or more primitives whose boxes hash alike (identical boxes, or a
+    /// collision), each in index order.
+    fn tied_groups(&self) -> impl Iterator<Item = &[(u64, u32)]> {
+        self.by_box
+            .chunk_by(|a, b| a.0 == b.0)
+            .filter(|group| group.len() > 1)
+    }
+
+    /// The size of the largest group of primitives with identical boxes (1 if none share one).
+    fn largest_tie(&self) -> usize {
+        self.tied_groups()
+            .map(<[_]>::len)
+            .max()
+            .unwrap_or(usize::from(!self.boxes.is_empty()))
     }
 }
 
@@ -190,7 +218,7 @@ fn build_bvh(prims: &PrimitiveBoxes, settings: BuildSettings) -> CwBvh {
         return CwBvh::default();
     }
     let params = settings.params;
-    let tied = prims.largest_tie > MAX_TIED_BOXES;
+    let tied = prims.largest_tie() > MAX_TIED_BOXES;
     let shifted: Vec<Aabb> = if tied {
         boxes
             .iter()
@@ -249,44 +277,41 @@ fn tie_breaking_offset(i: u64) -> Vec3A {
     Vec3A::new(unit(z), unit(z >> 16), unit(z >> 32))
 }
 
-/// The largest number of boxes that are identical (by a hash of their bits).
-fn largest_tied_box_group(boxes: &[Aabb]) -> usize {
-    use rayon::prelude::*;
-    use std::hash::{BuildHasher, BuildHasherDefault};
-    let hasher = BuildHasherDefault::<KeyHasher>::default();
-    let mut hashes: Vec<u64> = boxes
-        .par_iter()
-        .map(|b| hasher.hash_one([b.min.to_array(), b.max.to_array()].map(|v| v.map(f32::to_bits))))
-        .collect();
-    hashes.par_sort_unstable();
-    hashes
-        .chunk_by(|a, b| a == b)
-        .map(<[u64]>::len)
-        .max()
-        .unwrap_or(0)
+/// The indices (ascending) of triangles that repeat an earlier one's three positions: repeats
+/// have identical boxes, so only the tied box groups are searched.
+fn repeated_triangles(tris: &[Triangle], boxes: &PrimitiveBoxes) -> Vec<u32> {
+    let mut repeats = Vec::new();
+    for group in boxes.tied_groups() {
+        let mut seen: HashSet<_, BuildHasherDefault<KeyHasher>> = HashSet::default();
+        repeats.extend(
+            group
+                .iter()
+                .filter(|&&(_, i)| !seen.insert(position_key(&tris[i as usize])))
+                .map(|&(_, i)| i),
+        );
+    }
+    repeats.sort_unstable();
+    repeats
 }
 
-/// A cheap screen for repeated triangles: sort a 64-bit hash of each triangle's position key and
-/// look for equal neighbours (the exact check then runs only when one is found).
-fn may_have_duplicates(tris: &[Triangle]) -> bool {
-    use rayon::prelude::*;
-    use std::hash::{BuildHasher, BuildHasherDefault};
-    let hasher = BuildHasherDefault::<KeyHasher>::default();
-    let mut hashes: Vec<u64> = tris
-        .par_iter()
-        .map(|t| hasher.hash_one(position_key(t)))
-        .collect();
-    hashes.par_sort_unstable();
-    hashes.windows(2).any(|pair| pair[0] == pair[1])
-}
-
-/// The triangles (with their mesh indices) without repeats of an earlier one's three positions.
-fn without_duplicates(ids: Vec<u32>, tris: Vec<Triangle>) -> (Vec<u32>, Vec<Triangle>) {
-    let mut seen: HashSet<_, BuildHasherDefault<KeyHasher>> = HashSet::default();
-    ids.into_iter()
-        .zip(tris)
-        .filter(|(_, t)| seen.insert(position_key(t)))
-        .unzip()
+/// `items` without the entries at `dropped` (ascending indices).
+fn without<T>(items: Vec<T>, dropped: &[u32]) -> Vec<T> {
+    if dropped.is_empty() {
+        return items;
+    }
+    let mut dropped = dropped.iter().peekable();
+    items
+        .into_iter()
+        .enumerate()
+        .filter(|&(i, _)| {
+            let drop = dropped.peek() == Some(&&(i as u32));
+            if drop {
+                dropped.next();
+            }
+            !drop
+        })
+        .map(|(_, item)| item)
+        .collect()
 }
 
 /// The three vertex positions of a triangle as bits, in a canonical (sorted) order.
@@ -300,25 +325,29 @@ impl Blas {
     /// Builds the BLAS of a mesh, leaving degenerate and duplicate triangles out.
     pub fn build(mesh: &Mesh, settings: BuildSettings) -> Self {
         use rayon::prelude::*;
-        let (ids, tris): (Vec<u32>, Vec<Triangle>) = (0..mesh.triangles.len() as u32)
+        let all: Vec<Triangle> = (0..mesh.triangles.len())
             .into_par_iter()
-            .filter_map(|i| {
-                let vertices = mesh.triangle_vertices(i as usize);
-                let [v0, v1, v2] = vertices.map(Vec3A::from);
-                (!is_degenerate(&vertices)).then_some((i, Triangle { v0, v1, v2 }))
+            .map(|i| {
+                let [v0, v1, v2] = mesh.triangle_vertices(i).map(Vec3A::from);
+                Triangle { v0, v1, v2 }
             })
-            .unzip();
-        let degenerate = mesh.triangles.len() - tris.len();
-        // Repeated triangles have identical boxes: without a tie there is nothing to look for.
+            .collect();
+        let degenerate_ones: Vec<u32> = (0..all.len() as u32)
+            .into_par_iter()
+            .filter(|&i| is_degenerate(&mesh.triangle_vertices(i as usize)))
+            .collect();
+        let ids = without((0..all.len() as u32).collect(), &degenerate_ones);
+        let tris = without(all, &degenerate_ones);
         let mut boxes = PrimitiveBoxes::of(&tris);
-        let (ids, tris) = if boxes.largest_tie > 1 && may_have_duplicates(&tris) {
-            let (ids, tris) = without_duplicates(ids, tris);
-            boxes = PrimitiveBoxes::of(&tris);
+        let repeats = repeated_triangles(&tris, &boxes);
+        let (ids, tris) = if repeats.is_empty() {
             (ids, tris)
         } else {
-            (ids, tris)
+            let tris = without(tris, &repeats);
+            boxes = PrimitiveBoxes::of(&tris);
+            (without(ids, &repeats), tris)
         };
-        let duplicates = mesh.triangles.len() - degenerate - tris.len();
+        let (degenerate, duplicates) = (degenerate_ones.len(), repeats.len());
         let bvh = build_bvh(&boxes, settings);
         let (triangles, triangle_ids) = bvh
             .primitive_indices

@@ -547,7 +547,7 @@ fn triangles_sharing_one_bounding_box_build_a_valid_bvh() {
         .iter()
         .map(|&[v0, v1, v2]| Triangle { v0, v1, v2 }.aabb())
         .collect();
-    assert!(largest_tied_box_group(&boxes) > MAX_TIED_BOXES);
+    assert!(PrimitiveBoxes::of(&boxes).largest_tie() > MAX_TIED_BOXES);
     let rays = random_rays(&scene, 400, &mut rng);
     let hits = rays
         .iter()
