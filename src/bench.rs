@@ -104,7 +104,7 @@ fn instance_grid(mesh: Mesh, count: usize, columns: usize, width: u32, height: u
     let camera = camera_looking_at(centre + DVec3::Z * extent * 1.15, centre, width, height);
     Scene {
         camera,
-        framed_camera: false,
+        framed_bounds: None,
         meshes: vec![mesh],
         instances,
         warnings: Vec::new(),
@@ -116,7 +116,7 @@ pub fn scene(name: &str, width: u32, height: u32) -> Option<Scene> {
     let sphere = |triangles: usize| Scene {
         // At 3.1 units with a 45° fov the sphere fills ~30 % of a 16:9 frame.
         camera: camera_looking_at(DVec3::new(0.0, 0.0, 3.1), DVec3::ZERO, width, height),
-        framed_camera: false,
+        framed_bounds: None,
         meshes: vec![bumpy_sphere(triangles)],
         instances: vec![Instance {
             mesh: 0,

@@ -3,7 +3,7 @@
 use super::*;
 use crate::camera::Camera;
 use crate::quat::Quaternion;
-use crate::scene::{framing_camera, Instance, Mesh};
+use crate::scene::{framing_camera, world_bounds, Instance, Mesh};
 use glam::Vec3;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng};
@@ -24,10 +24,10 @@ fn sphere_mesh(segments: u32) -> Mesh {
 }
 
 fn scene_of(meshes: Vec<Mesh>, instances: Vec<Instance>) -> Scene {
-    let camera = framing_camera(&meshes, &instances, 64, 48);
+    let bounds = world_bounds(&meshes, &instances);
     Scene {
-        camera,
-        framed_camera: true,
+        camera: framing_camera(bounds, 64, 48),
+        framed_bounds: Some(bounds),
         meshes,
         instances,
         warnings: vec![],

@@ -133,8 +133,10 @@ pub struct Instance {
 #[derive(Clone, Debug)]
 pub struct Scene {
     pub camera: Camera,
-    /// True when the camera was placed by [`framing_camera`] (no `[camera]` in the file).
-    pub framed_camera: bool,
+    /// The world bounds the camera was framed on, when it was placed by [`framing_camera`] (no
+    /// `[camera]` in the file); kept so that a new resolution frames again without a pass over
+    /// every vertex.
+    pub framed_bounds: Option<(DVec3, DVec3)>,
     pub meshes: Vec<Mesh>,
     pub instances: Vec<Instance>,
     /// Recoverable problems, each reported once (renormalised quaternions, degenerate triangles).
@@ -194,10 +196,11 @@ impl Scene {
             color: None,
         }];
         let meshes = vec![mesh];
-        let camera = framing_camera(&meshes, &instances, 640, 480);
+        let bounds = world_bounds(&meshes, &instances);
+        let camera = framing_camera(bounds, 640, 480);
         Ok(Self {
             camera,
-            framed_camera: true,
+            framed_bounds: Some(bounds),
             meshes,
             instances,
             warnings,
@@ -206,10 +209,9 @@ impl Scene {
 
     /// Changes the image size; an automatic camera is placed again to frame the new aspect.
     pub fn set_resolution(&mut self, width: u32, height: u32) {
-        self.camera = if self.framed_camera {
-            framing_camera(&self.meshes, &self.instances, width, height)
-        } else {
-            self.camera.with_resolution(width, height)
+        self.camera = match self.framed_bounds {
+            Some(bounds) => framing_camera(bounds, width, height),
+            None => self.camera.with_resolution(width, height),
         };
     }
 
@@ -227,7 +229,8 @@ impl Scene {
     }
 }
 
-fn world_bounds(meshes: &[Mesh], instances: &[Instance]) -> (DVec3, DVec3) {
+/// The world-space bounding box of all instances' referenced vertices, `(min, max)`.
+pub fn world_bounds(meshes: &[Mesh], instances: &[Instance]) -> (DVec3, DVec3) {
     use rayon::prelude::*;
     let empty = || (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
     let union = |(lo, hi): (DVec3, DVec3), (a, b): (DVec3, DVec3)| (lo.min(a), hi.max(b));
@@ -254,9 +257,8 @@ fn world_bounds(meshes: &[Mesh], instances: &[Instance]) -> (DVec3, DVec3) {
 /// A camera that frames the scene's bounding box: it looks at the box centre from the front, a
 /// little above and to the right, with a 45° vertical field of view, from the nearest distance at
 /// which all eight corners are inside the image with a 5% margin.
-pub fn framing_camera(meshes: &[Mesh], instances: &[Instance], width: u32, height: u32) -> Camera {
+pub fn framing_camera((lo, hi): (DVec3, DVec3), width: u32, height: u32) -> Camera {
     let fov_y = 45f64.to_radians();
-    let (lo, hi) = world_bounds(meshes, instances);
     let (lo, hi) = if lo.x <= hi.x {
         (lo, hi)
     } else {

@@ -1,6 +1,8 @@
 //! The TOML scene format (see the module docs of `scene`) and its validation into a [`Scene`].
 
-use super::{builtin, framing_camera, obj, Instance, Mesh, Scene, SceneError, MAX_COORDINATE};
+use super::{
+    builtin, framing_camera, obj, world_bounds, Instance, Mesh, Scene, SceneError, MAX_COORDINATE,
+};
 use crate::camera::{look_at_orientation, Camera, LookAtError};
 use crate::quat::Quaternion;
 use crate::transform::InstanceTransform;
@@ -275,14 +277,16 @@ pub(super) fn parse(text: &str, file: &Path, base: &Path) -> Result<Scene, Scene
             "the scene places no [[instance]]: the image will be empty",
         );
     }
-    let framed_camera = spec.camera.is_none();
-    let camera = match spec.camera {
-        Some(c) => camera(&mut cx, c, width, height)?,
-        None => framing_camera(&meshes, &instances, width, height),
+    let (camera, framed_bounds) = match spec.camera {
+        Some(c) => (camera(&mut cx, c, width, height)?, None),
+        None => {
+            let bounds = world_bounds(&meshes, &instances);
+            (framing_camera(bounds, width, height), Some(bounds))
+        }
     };
     Ok(Scene {
         camera,
-        framed_camera,
+        framed_bounds,
         meshes,
         instances,
         warnings: cx.warnings,
