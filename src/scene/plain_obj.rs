@@ -89,12 +89,29 @@ fn line_chunks(bytes: &[u8], size: usize) -> Vec<&[u8]> {
 }
 
 /// Parses the lines of one chunk the way tobj does (`split_whitespace`, `f32`/`isize` from_str);
-/// `None` on anything outside the plain subset.
+/// `None` on anything outside the plain subset. On ASCII text without vertical tabs, Unicode and
+/// ASCII whitespace are the same characters, so the cheaper ASCII split is used.
 fn parse_chunk(text: &str) -> Option<Chunk> {
-    let mut chunk = Chunk::default();
+    if text.is_ascii() && !text.as_bytes().contains(&0x0b) {
+        parse_lines(text, str::split_ascii_whitespace)
+    } else {
+        parse_lines(text, str::split_whitespace)
+    }
+}
+
+fn parse_lines<'a, W: Iterator<Item = &'a str>>(
+    text: &'a str,
+    split: impl Fn(&'a str) -> W,
+) -> Option<Chunk> {
+    // A line `v 0 0 0` takes at least 8 bytes, and so does a triangle `f 1 2 3` (polygons can have
+    // more triangles per byte; then the vector grows). Unwritten capacity costs no memory.
+    let mut chunk = Chunk {
+        positions: Vec::with_capacity(text.len() / 8),
+        triangles: Vec::with_capacity(text.len() / 8),
+    };
     let mut corners = Vec::new();
     for line in text.lines() {
-        let mut words = line.split_whitespace();
+        let mut words = split(line);
         match words.next() {
             Some("v") => {
                 let mut xyz = [0f32; 3];
@@ -186,13 +203,15 @@ mod tests {
             }
         }
         text += "f 1 2999 3000\nv 5 5 5\n";
-        let bytes = text.as_bytes();
-        let chunked: Vec<Chunk> = line_chunks(bytes, 997)
+        let chunked: Vec<Chunk> = line_chunks(text.as_bytes(), 997)
             .iter()
             .map(|c| parse_chunk(std::str::from_utf8(c).unwrap()).unwrap())
             .collect();
         assert!(chunked.len() > 50, "the text must span many chunks");
-        assert_eq!(read(bytes), Some(tobj_mesh(&text)));
+        assert_eq!(read(text.as_bytes()), Some(tobj_mesh(&text)));
+        // Unicode text takes the other splitter; a vertical tab separates words for tobj too.
+        let unicode = text + "# café\nv 1\u{0b}2 3\nf 1 -1 2\n";
+        assert_eq!(read(unicode.as_bytes()), Some(tobj_mesh(&unicode)));
     }
 
     /// Files outside the plain subset, or with errors, are left to tobj.
