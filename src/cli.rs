@@ -122,8 +122,9 @@ struct SceneArgs {
     #[arg(short, long)]
     quiet: bool,
 
-    /// BVH build quality for the ray tracer: fast builds quicker, high may trace quicker (see
-    /// `quatrace bench --bvh`). The image is the same either way.
+    /// BVH build quality for the ray tracer: fast builds about twice as quickly; high traces primary
+    /// rays no quicker on the benchmark scenes (measure yours with `quatrace bench --bvh`). The
+    /// image is the same either way.
     #[arg(long, value_enum, default_value_t = BvhQuality::Fast)]
     bvh: BvhQuality,
 }
