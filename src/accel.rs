@@ -34,8 +34,8 @@ use triangle::PreparedRay;
 /// BVH build quality: a trade of build time against trace time (both measured by `quatrace bench`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 pub enum BvhQuality {
-    /// obvhs's `very_fast_build` PLOC (smallest search radius, light reinsertion), collapsed to
-    /// 8-wide by opening the largest child (one linear pass).
+    /// obvhs's `very_fast_build` PLOC (smallest search radius) without its reinsertion pass (which
+    /// made packets no faster), collapsed to 8-wide by opening the largest child (one linear pass).
     #[default]
     Fast,
     /// obvhs's `medium_build` PLOC (wider search, more reinsertion), collapsed to 8-wide by obvhs's
@@ -48,7 +48,10 @@ impl BvhQuality {
     pub fn settings(self) -> BuildSettings {
         match self {
             Self::Fast => BuildSettings {
-                params: BvhBuildParams::very_fast_build(),
+                params: BvhBuildParams {
+                    reinsertion_batch_ratio: 0.0,
+                    ..BvhBuildParams::very_fast_build()
+                },
                 collapse: Collapse::LargestChild,
             },
             Self::High => BuildSettings {
@@ -249,7 +252,9 @@ fn build_bvh(prims: &PrimitiveBoxes, settings: BuildSettings) -> CwBvh {
         }
         bvh2.refit_all();
     }
-    ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
+    if params.reinsertion_batch_ratio > 0.0 {
+        ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
+    }
     match settings.collapse {
         Collapse::LargestChild => collapse::collapse(&bvh2),
         Collapse::SurfaceArea => bvh2_to_cwbvh(
