@@ -202,20 +202,13 @@ impl Bounds {
                     let high = (hi / min_mass[c]).max(hi / max_mass[c]);
                     pixel_range(centre + low, centre + high, start, end)
                 };
-                let columns = span(
-                    offsets[0][c],
-                    offsets[1][c],
-                    self.centre.x,
-                    tile.x0,
-                    tile.x1,
-                );
-                let rows = span(
-                    offsets[2][c],
-                    offsets[3][c],
-                    self.centre.y,
-                    tile.y0,
-                    tile.y1,
-                );
+                let [columns, rows] = [
+                    (0, self.centre.x, tile.x0, tile.x1),
+                    (2, self.centre.y, tile.y0, tile.y1),
+                ]
+                .map(|(k, centre, start, end)| {
+                    span(offsets[k][c], offsets[k + 1][c], centre, start, end)
+                });
                 if let Some(pixels) = pixel_rect(columns, rows) {
                     view.in_view |= 1 << c;
                     view.pixels[c] = pixels;

@@ -23,6 +23,16 @@ fn sphere_mesh(segments: u32) -> Mesh {
     mesh("sphere", crate::scene::builtin::sphere(segments, false))
 }
 
+/// A scene of one mesh placed once, untransformed.
+fn one_instance_scene(mesh: Mesh) -> Scene {
+    let instance = Instance {
+        mesh: 0,
+        transform: InstanceTransform::default(),
+        color: None,
+    };
+    scene_of(vec![mesh], vec![instance])
+}
+
 fn scene_of(meshes: Vec<Mesh>, instances: Vec<Instance>) -> Scene {
     let bounds = world_bounds(&meshes, &instances);
     Scene {
@@ -195,12 +205,7 @@ fn hit_reports_t_barycentrics_and_obj_order() {
             vec![[3, 3, 3], [0, 1, 2]],
         ),
     );
-    let instance = Instance {
-        mesh: 0,
-        transform: InstanceTransform::default(),
-        color: None,
-    };
-    let scene = scene_of(vec![tri], vec![instance]);
+    let scene = one_instance_scene(tri);
     let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     let hit = accel
         .intersect(&WorldRay {
@@ -339,14 +344,7 @@ fn deep_bvh_of_overlapping_triangles_is_traversed_fully() {
         .collect();
     triangles.extend((0..500).map(|_| [0, 1, 2]));
     let overlapping = mesh("overlapping", (positions, triangles));
-    let scene = scene_of(
-        vec![overlapping],
-        vec![Instance {
-            mesh: 0,
-            transform: InstanceTransform::default(),
-            color: None,
-        }],
-    );
+    let scene = one_instance_scene(overlapping);
     // obvhs's surface-area collapse builds the deeper tree here (the largest-child collapse: 34).
     let settings = BuildSettings {
         params: BvhBuildParams::very_fast_build(),
@@ -400,14 +398,7 @@ fn cwbvh_depth(bvh: &CwBvh) -> usize {
 #[test]
 fn axis_parallel_rays_hit_boxes_they_start_inside() {
     let cube = mesh("cube", crate::scene::builtin::cube());
-    let scene = scene_of(
-        vec![cube],
-        vec![Instance {
-            mesh: 0,
-            transform: InstanceTransform::default(),
-            color: None,
-        }],
-    );
+    let scene = one_instance_scene(cube);
     let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     for direction in [
         DVec3::X,
@@ -533,14 +524,7 @@ fn triangles_sharing_one_bounding_box_build_a_valid_bvh() {
         .map(|i| [3 * i, 3 * i + 1, 3 * i + 2])
         .collect();
     let tied = mesh("tied", (positions, triangles));
-    let scene = scene_of(
-        vec![tied],
-        vec![Instance {
-            mesh: 0,
-            transform: InstanceTransform::default(),
-            color: None,
-        }],
-    );
+    let scene = one_instance_scene(tied);
     let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     let boxes: Vec<Aabb> = accel.blases[0]
         .triangles
