@@ -1,6 +1,6 @@
 //! The command line: flags are parsed by clap and validated (outputs, sizes) before any work
 //! starts, then the command runs. Exit codes: 0 success, 2 bad usage, 3 depth-check disagreement,
-//! 1 any other failure.
+//! 130 interrupted (SIGINT, SIGTERM or SIGHUP; unfinished outputs are removed), 1 any other failure.
 
 use crate::accel::{Accel, BvhQuality};
 use crate::depth_check::{
@@ -217,6 +217,7 @@ pub fn main() -> i32 {
             return e.exit_code();
         }
     };
+    stop_cleanly_on_interrupt();
     let result = match cli.command {
         Command::Render(args) => run_image(&args, Method::RayTrace),
         Command::Raster(args) => run_image(&args, Method::Rasterize),
@@ -235,6 +236,22 @@ pub fn main() -> i32 {
                 1
             }
         }
+    }
+}
+
+/// Exit code after SIGINT, SIGTERM or SIGHUP (128 + SIGINT, the shells' convention).
+const INTERRUPTED: i32 = 130;
+
+/// On SIGINT, SIGTERM or SIGHUP: remove the temporary files of outputs still being written (so a
+/// target keeps its previous content) and exit with [`INTERRUPTED`].
+fn stop_cleanly_on_interrupt() {
+    let installed = ctrlc::set_handler(|| {
+        let _no_more_renames = crate::film::discard_unfinished_outputs();
+        eprintln!("\ninterrupted: unfinished outputs removed");
+        std::process::exit(INTERRUPTED);
+    });
+    if let Err(e) = installed {
+        eprintln!("warning: cannot handle interrupts ({e}); an interrupted write may leave a temporary file");
     }
 }
 

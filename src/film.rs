@@ -5,6 +5,7 @@ use anyhow::{Context, Result};
 use std::fs;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::{Mutex, MutexGuard};
 
 /// A rendered image: linear colour, coverage and planar depth per pixel, row-major from the top.
 #[derive(Clone, Debug, PartialEq)]
@@ -236,7 +237,11 @@ pub fn write_exr_channels(
         Image::from_layer(layer)
             .write()
             .to_file(tmp)
-            .map_err(anyhow::Error::from)
+            .map_err(|e| match e {
+                // Its message already is the I/O error's, which it also gives as its source.
+                exr::error::Error::Io(io) => io.into(),
+                other => other.into(),
+            })
     })
 }
 
@@ -275,16 +280,41 @@ fn srgb8(linear: f32) -> u8 {
     (encoded * 255.0).round() as u8
 }
 
+/// Temporary files being written now, removed by [`discard_unfinished_outputs`] when the process
+/// is interrupted.
+static UNFINISHED: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn unfinished() -> MutexGuard<'static, Vec<PathBuf>> {
+    UNFINISHED.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// Removes every temporary output still being written and returns with the registry locked, so
+/// that no rename can complete afterwards: the caller is about to exit (on SIGINT or SIGTERM).
+/// Every target is then either its previous file or a complete new one.
+pub fn discard_unfinished_outputs() -> MutexGuard<'static, Vec<PathBuf>> {
+    let mut files = unfinished();
+    for tmp in files.drain(..) {
+        let _ = fs::remove_file(tmp);
+    }
+    files
+}
+
 /// Runs `write` on a temporary file beside `path`, then renames it to `path`; on failure the
-/// temporary file is removed and `path` is left as it was.
+/// temporary file is removed and `path` is left as it was. The temporary file is registered for
+/// [`discard_unfinished_outputs`] until it is renamed or removed.
 pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let tmp = temporary_path(path);
-    let result = write(&tmp)
-        .and_then(|()| fs::File::open(&tmp)?.sync_all().map_err(Into::into))
-        .and_then(|()| fs::rename(&tmp, path).map_err(Into::into));
+    unfinished().push(tmp.clone());
+    let written = write(&tmp).and_then(|()| Ok(fs::File::open(&tmp)?.sync_all()?));
+    // The rename (or the removal) happens under the registry's lock, so an interrupt sees the
+    // temporary file either still registered or already in place.
+    let mut files = unfinished();
+    files.retain(|f| f != &tmp);
+    let result = written.and_then(|()| Ok(fs::rename(&tmp, path)?));
     if result.is_err() {
         let _ = fs::remove_file(&tmp);
     }
+    drop(files);
     result.with_context(|| format!("cannot write {}", path.display()))
 }
 
