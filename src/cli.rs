@@ -7,6 +7,7 @@ use crate::depth_check::{
     compare, write_diff_exr, write_heatmap, Comparison, DEFAULT_COVERAGE_TOL, DEFAULT_REL_TOL,
 };
 use crate::film::Film;
+use crate::memory;
 use crate::raster::rasterize;
 use crate::render::render;
 use crate::scene::{Scene, MAX_IMAGE_SIDE};
@@ -122,6 +123,11 @@ struct SceneArgs {
     #[arg(short, long)]
     quiet: bool,
 
+    /// Refuse to start when the estimated memory (meshes, BVH, raster triangles, images) exceeds
+    /// this many GiB [default: three quarters of the machine's physical memory].
+    #[arg(long, value_name = "GiB", value_parser = positive)]
+    memory_limit: Option<f64>,
+
     /// BVH build quality for the ray tracer: fast builds about twice as quickly; high traces primary
     /// rays no quicker on the benchmark scenes (measure yours with `quatrace bench --bvh`). The
     /// image is the same either way.
@@ -180,6 +186,13 @@ struct CheckArgs {
     /// Write the report as JSON.
     #[arg(long, value_name = "F.json")]
     json: Option<PathBuf>,
+}
+
+fn positive(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(x) if x > 0.0 && x.is_finite() => Ok(x),
+        _ => Err(format!("'{text}' is not a finite number > 0")),
+    }
 }
 
 fn non_negative(text: &str) -> Result<f64, String> {
@@ -356,8 +369,9 @@ fn set_threads(threads: Option<u16>) -> Result<()> {
 }
 
 /// Loads the scene (or the default one), prints its warnings, applies the size flags and the
-/// thread count. Returns the scene and the load time in ms.
-fn load(input: &SceneArgs) -> Result<(Scene, f64)> {
+/// thread count, and checks that running `paths` on it fits the memory limit. Returns the scene
+/// and the load time in ms.
+fn load(input: &SceneArgs, paths: memory::Paths) -> Result<(Scene, f64)> {
     set_threads(input.threads)?;
     let start = Instant::now();
     let mut scene = match &input.scene {
@@ -374,6 +388,20 @@ fn load(input: &SceneArgs) -> Result<(Scene, f64)> {
             .map_err(|(_, m)| usage(format!("--width/--height: {m}")))?;
         scene.set_resolution(w, h);
     }
+    let limit = input
+        .memory_limit
+        .map_or_else(memory::default_limit, |gib| {
+            (gib * (1u64 << 30) as f64) as u64
+        });
+    memory::check(&memory::estimate(&scene, paths), limit).map_err(|message| {
+        let file = input
+            .scene
+            .as_ref()
+            .map_or("<built-in default scene>".into(), |p| {
+                p.display().to_string()
+            });
+        anyhow::anyhow!("{file}: {message}")
+    })?;
     Ok((scene, milliseconds(start)))
 }
 
@@ -458,7 +486,11 @@ fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
         "raster"
     };
     let outputs = resolve_outputs(args, default_name)?;
-    let (scene, load_ms) = load(&args.input)?;
+    let paths = memory::Paths {
+        ray_trace: method == Method::RayTrace,
+        rasterize: method == Method::Rasterize,
+    };
+    let (scene, load_ms) = load(&args.input, paths)?;
     let image = make_image(&scene, method, &args.input);
     let film = image.film;
     let (width, height, covered_pixels) = (film.width, film.height, film.covered_pixels());
@@ -553,7 +585,11 @@ fn run_check(args: &CheckArgs) -> Result<()> {
         ],
         args.input.scene.as_deref(),
     )?;
-    let (scene, _) = load(&args.input)?;
+    let both = memory::Paths {
+        ray_trace: true,
+        rasterize: true,
+    };
+    let (scene, _) = load(&args.input, both)?;
     let ray = make_image(&scene, Method::RayTrace, &args.input);
     let raster = make_image(&scene, Method::Rasterize, &args.input);
     let comparison = compare(&ray.film, &raster.film);

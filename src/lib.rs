@@ -3,7 +3,8 @@
 //!
 //! Layout: [`quat`] (mass-points and sandwiches) → [`camera`] (rays and projection) →
 //! [`scene`] (TOML/OBJ loading) → [`transform`] (instances) → [`accel`] (two-level obvhs BVH) →
-//! [`render`] (tiles, shading, depth) → [`film`] (EXR/PNG output) → [`cli`] (the command line).
+//! [`render`] (tiles, shading, depth) → [`film`] (EXR/PNG output) → [`cli`] (the command line, which
+//! checks the [`memory`] budget before the work starts).
 
 pub mod accel;
 pub mod bench;
@@ -11,6 +12,7 @@ pub mod camera;
 pub mod cli;
 pub mod depth_check;
 pub mod film;
+pub mod memory;
 pub mod quat;
 pub mod raster;
 pub mod render;

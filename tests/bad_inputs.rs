@@ -169,6 +169,12 @@ fn bad_flags_are_usage_errors() {
         "--threads",
     );
     assert_usage_error(&["render", "s.toml", "-o", "o.exr", "--bogus"], "--bogus");
+    for limit in ["0", "nan", "inf", "lots"] {
+        assert_usage_error(
+            &["render", "s.toml", "-o", "o.exr", "--memory-limit", limit],
+            "--memory-limit",
+        );
+    }
     assert_usage_error(&["paint"], "paint");
 }
 
@@ -182,4 +188,48 @@ fn a_missing_scene_file_is_named() {
         stderr.contains("nowhere.toml") && stderr.contains("cannot read"),
         "{stderr}"
     );
+}
+
+#[test]
+fn a_scene_beyond_the_memory_limit_is_refused_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene =
+        "[image]\nwidth = 4000\nheight = 3000\n[[mesh]]\nname = \"s\"\nbuiltin = \"sphere\"\n\
+                 segments = 400\n[[instance]]\nmesh = \"s\"\n";
+    fs::write(dir.path().join("big.toml"), scene).unwrap();
+    // 12M pixels need 0.27 GiB for one image, the 320k-triangle sphere 0.12 GiB for its BVH.
+    for command in COMMANDS {
+        let mut args = vec![command[0], "big.toml", "--memory-limit", "0.3"];
+        args.extend_from_slice(&command[1..]);
+        let out = quatrace(dir.path(), &args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(
+            stderr.starts_with("error: big.toml: this would need about")
+                && stderr.contains("above the memory limit of 0.30 GiB"),
+            "{args:?}: {stderr}"
+        );
+        assert_eq!(
+            fs::read_dir(dir.path()).unwrap().count(),
+            1,
+            "{args:?} wrote files"
+        );
+    }
+    let stderr = quatrace_ok(
+        dir.path(),
+        &[
+            "render",
+            "big.toml",
+            "--memory-limit",
+            "0.3",
+            "--width",
+            "400",
+            "--height",
+            "300",
+            "-o",
+            "small.exr",
+            "-q",
+        ],
+    );
+    assert!(stderr.is_empty(), "{stderr}");
 }

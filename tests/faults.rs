@@ -34,7 +34,10 @@ fn signal_during_write(dir: &Path, signal: &str) -> Option<i32> {
     let deadline = Instant::now() + Duration::from_secs(120);
     while temporary_files(dir).is_empty() {
         assert!(Instant::now() < deadline, "the render never began writing");
-        assert!(child.try_wait().unwrap().is_none(), "the render ended early");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the render ended early"
+        );
         std::thread::sleep(Duration::from_millis(1));
     }
     let sent = Command::new("kill")
@@ -52,7 +55,11 @@ fn an_interrupt_removes_the_unfinished_output_and_keeps_the_previous_file() {
         let code = signal_during_write(dir.path(), signal);
         assert_eq!(code, Some(130), "{signal}");
         assert_eq!(fs::read(dir.path().join("out.exr")).unwrap(), b"previous");
-        assert_eq!(temporary_files(dir.path()), Vec::<String>::new(), "{signal}");
+        assert_eq!(
+            temporary_files(dir.path()),
+            Vec::<String>::new(),
+            "{signal}"
+        );
     }
 }
 
@@ -67,7 +74,9 @@ fn a_killed_render_leaves_the_previous_file_intact() {
     assert_eq!(temporary_files(dir.path()).len(), 1);
     quatrace_ok(
         dir.path(),
-        &["render", "-o", "out.exr", "-q", "--width", "64", "--height", "48"],
+        &[
+            "render", "-o", "out.exr", "-q", "--width", "64", "--height", "48",
+        ],
     );
     let exr = read_exr(&dir.path().join("out.exr"));
     assert_eq!((exr.width, exr.height), (64, 48));

@@ -1,0 +1,21 @@
+//! What both targets do with a scene that loaded: shrink it to a thumbnail, then ray-trace,
+//! rasterize and compare, as `depth-check` would. Nothing may panic.
+
+use quatrace::accel::{Accel, BvhQuality};
+use quatrace::scene::Scene;
+
+/// Larger scenes are only parsed: the point is the parser, not the fuzzer's memory limit.
+const MAX_TRIANGLES: usize = 200_000;
+
+pub fn exercise(mut scene: Scene) {
+    if scene.instanced_triangle_count() > MAX_TRIANGLES {
+        return;
+    }
+    let (width, height) = (scene.camera.width.min(24), scene.camera.height.min(16));
+    scene.set_resolution(width, height);
+    let hidden = indicatif::ProgressBar::hidden();
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
+    let ray = quatrace::render::render(&scene, &accel, &hidden);
+    let raster = quatrace::raster::rasterize(&scene, &hidden);
+    let _ = quatrace::depth_check::compare(&ray, &raster);
+}

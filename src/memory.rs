@@ -1,0 +1,191 @@
+//! Memory budget: what a command will need, estimated from the resolution and the triangle counts
+//! before the big allocations, and the limit it is checked against.
+
+use crate::scene::Scene;
+use std::fmt;
+
+const GIB: f64 = (1u64 << 30) as f64;
+
+/// Bytes per pixel of one film: five `f32` channels plus the tile buffers and preview in flight.
+const FILM_BYTES_PER_PIXEL: u64 = 24;
+/// Peak bytes per mesh triangle while its BVH is built and kept (obvhs's build arrays, the wide
+/// BVH, the leaf-ordered triangles; about 330 measured on the 1M-triangle sphere).
+const BVH_BYTES_PER_TRIANGLE: u64 = 400;
+/// Bytes per instance in the top-level BVH and the per-instance tables.
+const BVH_BYTES_PER_INSTANCE: u64 = 512;
+/// Bytes the rasterizer may keep per instanced triangle: a 96-byte screen triangle (or two, when
+/// clipping splits it) and its bin references.
+const RASTER_BYTES_PER_TRIANGLE: u64 = 208;
+
+/// Which image paths a command runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Paths {
+    pub ray_trace: bool,
+    pub rasterize: bool,
+}
+
+/// The estimate, part by part, in bytes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Estimate {
+    pub parts: Vec<(&'static str, u64)>,
+}
+
+impl Estimate {
+    pub fn total(&self) -> u64 {
+        self.parts.iter().map(|(_, bytes)| bytes).sum()
+    }
+}
+
+impl fmt::Display for Estimate {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        let parts: Vec<String> = self
+            .parts
+            .iter()
+            .filter(|(_, bytes)| *bytes > 0)
+            .map(|(what, bytes)| format!("{what} {}", gib(*bytes)))
+            .collect();
+        write!(f, "about {} ({})", gib(self.total()), parts.join(", "))
+    }
+}
+
+/// `bytes` in GiB, for messages.
+pub fn gib(bytes: u64) -> String {
+    format!("{:.2} GiB", bytes as f64 / GIB)
+}
+
+/// What rendering `scene` with `paths` needs at most: the loaded meshes, each path's working set,
+/// and one film per path plus one for a comparison's difference image.
+pub fn estimate(scene: &Scene, paths: Paths) -> Estimate {
+    let mesh_triangles: u64 = scene.meshes.iter().map(|m| m.triangles.len() as u64).sum();
+    let meshes: u64 = scene
+        .meshes
+        .iter()
+        .map(|m| 12 * (m.positions.len() + m.triangles.len() + m.triangle_colors.len()) as u64)
+        .sum();
+    let instanced = scene.instanced_triangle_count() as u64;
+    let instances = scene.instances.len() as u64;
+    let pixels = u64::from(scene.camera.width) * u64::from(scene.camera.height);
+    let films = u64::from(paths.ray_trace) + u64::from(paths.rasterize);
+    let films = if films == 2 { 3 } else { films };
+    let bvh = mesh_triangles.saturating_mul(BVH_BYTES_PER_TRIANGLE)
+        + instances.saturating_mul(BVH_BYTES_PER_INSTANCE);
+    Estimate {
+        parts: vec![
+            ("meshes", meshes),
+            ("BVH", if paths.ray_trace { bvh } else { 0 }),
+            (
+                "raster triangles",
+                if paths.rasterize {
+                    instanced.saturating_mul(RASTER_BYTES_PER_TRIANGLE)
+                } else {
+                    0
+                },
+            ),
+            ("images", pixels * FILM_BYTES_PER_PIXEL * films),
+        ],
+    }
+}
+
+/// The default limit: three quarters of the machine's physical memory (`MemTotal` in
+/// `/proc/meminfo`), or 16 GiB where that cannot be read.
+pub fn default_limit() -> u64 {
+    physical_memory().map_or(16 << 30, |total| total / 4 * 3)
+}
+
+fn physical_memory() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kib.checked_mul(1024)
+}
+
+/// Refuses an estimate above `limit` bytes, saying what it is made of.
+pub fn check(estimate: &Estimate, limit: u64) -> Result<(), String> {
+    if estimate.total() <= limit {
+        return Ok(());
+    }
+    Err(format!(
+        "this would need {estimate}, above the memory limit of {}: lower --width/--height, \
+         simplify the scene, or raise --memory-limit",
+        gib(limit)
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn default_scene(width: u32, height: u32) -> Scene {
+        let mut scene = Scene::default_scene().unwrap();
+        scene.set_resolution(width, height);
+        scene
+    }
+
+    const BOTH: Paths = Paths {
+        ray_trace: true,
+        rasterize: true,
+    };
+    const RAY: Paths = Paths {
+        ray_trace: true,
+        rasterize: false,
+    };
+
+    #[test]
+    fn images_scale_with_pixels_and_paths() {
+        let part = |scene: &Scene, paths| {
+            estimate(scene, paths)
+                .parts
+                .iter()
+                .find(|(what, _)| *what == "images")
+                .unwrap()
+                .1
+        };
+        let small = default_scene(100, 100);
+        let large = default_scene(1000, 100);
+        assert_eq!(part(&small, RAY), 10_000 * FILM_BYTES_PER_PIXEL);
+        assert_eq!(part(&large, RAY), 10 * part(&small, RAY));
+        assert_eq!(part(&small, BOTH), 3 * part(&small, RAY));
+    }
+
+    #[test]
+    fn the_bvh_counts_mesh_triangles_and_the_rasterizer_instanced_ones() {
+        let scene = default_scene(10, 10);
+        let mesh_triangles: u64 = scene.meshes.iter().map(|m| m.triangles.len() as u64).sum();
+        let instanced = scene.instanced_triangle_count() as u64;
+        assert!(
+            instanced > mesh_triangles,
+            "the default scene reuses meshes"
+        );
+        let parts = estimate(&scene, BOTH).parts;
+        let bvh = parts.iter().find(|(w, _)| *w == "BVH").unwrap().1;
+        let raster = parts
+            .iter()
+            .find(|(w, _)| *w == "raster triangles")
+            .unwrap()
+            .1;
+        assert_eq!(
+            bvh,
+            mesh_triangles * BVH_BYTES_PER_TRIANGLE
+                + scene.instances.len() as u64 * BVH_BYTES_PER_INSTANCE
+        );
+        assert_eq!(raster, instanced * RASTER_BYTES_PER_TRIANGLE);
+    }
+
+    #[test]
+    fn check_refuses_above_the_limit_and_names_the_parts() {
+        let estimate = estimate(&default_scene(2000, 1000), RAY);
+        assert_eq!(check(&estimate, estimate.total()), Ok(()));
+        let message = check(&estimate, estimate.total() - 1).unwrap_err();
+        assert!(message.contains("images 0.04 GiB"), "{message}");
+        assert!(message.contains("--memory-limit"), "{message}");
+    }
+
+    #[test]
+    fn the_default_limit_is_below_physical_memory() {
+        let limit = default_limit();
+        assert!(limit >= 1 << 30);
+        if let Some(total) = physical_memory() {
+            assert_eq!(limit, total / 4 * 3);
+        }
+    }
+}
