@@ -308,7 +308,8 @@ fn toml_error(file: &Path, text: &str, error: &toml::de::Error) -> SceneError {
 }
 
 /// For serde's "unknown field `x`, expected one of `a`, `b`" message: the expected name nearest to
-/// `x` in edit distance, if it is near enough to be a likely typo.
+/// `x` in edit distance among the likely meant ones: those within half their length of it (a typo)
+/// or that contain its letters in order (an abbreviation: `fovy` for `fov_y_deg`).
 fn unknown_field_suggestion(message: &str) -> Option<String> {
     let rest = message.strip_prefix("unknown field `")?;
     let (unknown, expected) = rest.split_once('`')?;
@@ -317,9 +318,20 @@ fn unknown_field_suggestion(message: &str) -> Option<String> {
         .skip(1)
         .step_by(2)
         .map(|candidate| (edit_distance(unknown, candidate), candidate))
+        .filter(|&(d, candidate)| {
+            d <= candidate.len().max(unknown.len()) / 2 || abbreviates(unknown, candidate)
+        })
         .min()
-        .filter(|&(d, candidate)| d <= candidate.len().max(unknown.len()) / 2)
         .map(|(_, candidate)| candidate.to_string())
+}
+
+/// Whether `short` (of three or more letters) appears in `long` in order, case aside.
+fn abbreviates(short: &str, long: &str) -> bool {
+    let mut letters = long.chars().map(|c| c.to_ascii_lowercase());
+    short.chars().count() >= 3
+        && short
+            .chars()
+            .all(|c| letters.any(|l| l == c.to_ascii_lowercase()))
 }
 
 /// Levenshtein distance between two short keys.
@@ -602,6 +614,22 @@ mod tests {
         assert_eq!(unknown_field_suggestion(m).as_deref(), Some("fov_y_deg"));
         let m = "unknown field `banana`, expected one of `position`, `rotation`";
         assert_eq!(unknown_field_suggestion(m), None);
+        let camera =
+            "expected one of `position`, `rotation`, `look_at`, `up`, `axis`, `angle_deg`, \
+                      `fov_y_deg`, `theta_deg`";
+        for (typed, meant) in [
+            ("fovy", Some("fov_y_deg")),
+            ("FOV", Some("fov_y_deg")),
+            ("theta", Some("theta_deg")),
+            ("pos", Some("position")),
+            ("lookat", Some("look_at")),
+            ("angel_deg", Some("angle_deg")),
+            ("zz", None),
+            ("quaternion", None),
+        ] {
+            let m = format!("unknown field `{typed}`, {camera}");
+            assert_eq!(unknown_field_suggestion(&m).as_deref(), meant, "{typed}");
+        }
         assert_eq!(edit_distance("kitten", "sitting"), 3);
     }
 }
