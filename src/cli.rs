@@ -390,9 +390,7 @@ fn load(input: &SceneArgs, paths: memory::Paths) -> Result<(Scene, f64)> {
     }
     let limit = input
         .memory_limit
-        .map_or_else(memory::default_limit, |gib| {
-            (gib * (1u64 << 30) as f64) as u64
-        });
+        .map_or_else(memory::default_limit, memory::bytes_from_gib);
     memory::check(&memory::estimate(&scene, paths), limit).map_err(|message| {
         let file = input
             .scene

@@ -49,8 +49,13 @@ impl fmt::Display for Estimate {
 }
 
 /// `bytes` in GiB, for messages.
-pub fn gib(bytes: u64) -> String {
+fn gib(bytes: u64) -> String {
     format!("{:.2} GiB", bytes as f64 / GIB)
+}
+
+/// A limit given in GiB (as `--memory-limit` takes it), in bytes.
+pub fn bytes_from_gib(gib: f64) -> u64 {
+    (gib * GIB) as u64
 }
 
 /// What rendering `scene` with `paths` needs at most: the loaded meshes, each path's working set,
@@ -65,8 +70,12 @@ pub fn estimate(scene: &Scene, paths: Paths) -> Estimate {
     let instanced = scene.instanced_triangle_count() as u64;
     let instances = scene.instances.len() as u64;
     let pixels = u64::from(scene.camera.width) * u64::from(scene.camera.height);
-    let films = u64::from(paths.ray_trace) + u64::from(paths.rasterize);
-    let films = if films == 2 { 3 } else { films };
+    // One film per path; comparing two adds the difference image.
+    let films = match (paths.ray_trace, paths.rasterize) {
+        (true, true) => 3,
+        (false, false) => 0,
+        _ => 1,
+    };
     let bvh = mesh_triangles.saturating_mul(BVH_BYTES_PER_TRIANGLE)
         + instances.saturating_mul(BVH_BYTES_PER_INSTANCE);
     Estimate {
