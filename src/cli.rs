@@ -145,6 +145,11 @@ struct OutputArgs {
     #[arg(short, long, value_name = "OUT.exr")]
     output: Option<PathBuf>,
 
+    /// Extra EXR channels: `distance` (Euclidean distance from the eye, +inf where missed).
+    /// Always written: R G B A Z, N.X N.Y N.Z, id.instance id.primitive.
+    #[arg(long = "aov", value_enum, value_name = "NAME")]
+    aovs: Vec<Aov>,
+
     /// Also write a tone-mapped sRGB preview PNG.
     #[arg(long, value_name = "FILE.png")]
     png: Option<PathBuf>,
@@ -158,6 +163,13 @@ struct OutputArgs {
     /// for raster).
     #[arg(long, value_name = "FILE.json")]
     stats: Option<PathBuf>,
+}
+
+/// An EXR channel written only on request.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Aov {
+    /// `distance`: ‖P − E‖, the Euclidean distance from the eye to the pixel-centre hit.
+    Distance,
 }
 
 #[derive(Debug, clap::Args)]
@@ -500,7 +512,10 @@ fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
     if let Some(depth_png) = &args.depth_png {
         film.write_depth_png(depth_png)?;
     }
-    film.write_exr(&outputs.exr)?;
+    let aovs = crate::film::Aovs {
+        distance: args.aovs.contains(&Aov::Distance),
+    };
+    film.write_exr(&outputs.exr, &scene.camera, aovs)?;
     let write_ms = milliseconds(start);
 
     let pixels = f64::from(width) * f64::from(height);

@@ -3,6 +3,7 @@
 
 use crate::film::{write_exr_channels, Film};
 use anyhow::Result;
+use exr::prelude::{FlatSamples, LayerAttributes};
 use std::path::Path;
 
 /// Default bound on the relative depth error over pixels both paths cover.
@@ -149,14 +150,18 @@ pub fn write_diff_exr(ray: &Film, raster: &Film, path: &Path) -> Result<()> {
         path,
         ray.width,
         ray.height,
-        vec![
+        [
             ("ray.Z", ray.z.clone()),
             ("raster.Z", raster.z.clone()),
             ("ray.A", ray.a.clone()),
             ("raster.A", raster.a.clone()),
             ("diff.Z", diff),
             ("rel", rel),
-        ],
+        ]
+        .into_iter()
+        .map(|(name, values)| (name, FlatSamples::F32(values)))
+        .collect(),
+        LayerAttributes::default(),
     )
 }
 
@@ -209,6 +214,10 @@ mod tests {
                     rgb: [1.0; 3],
                     alpha: 1.0,
                     depth,
+                    normal: [0.0, 0.0, 1.0],
+                    instance: 0,
+                    primitive: 0,
+                    distance: depth,
                 })
             })
             .collect();

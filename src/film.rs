@@ -1,13 +1,18 @@
-//! Framebuffers and their output: OpenEXR (`R G B A Z`, 32-bit float) and PNG previews, each written
-//! to a temporary file beside the target and renamed into place only when complete.
+//! Framebuffers and their output: OpenEXR (colour, depth, normal and id channels, with the camera
+//! in the header) and PNG previews, each written to a temporary file beside the target and renamed
+//! into place only when complete.
 
+use crate::camera::Camera;
 use anyhow::{Context, Result};
+use exr::prelude::{FlatSamples, LayerAttributes};
+use glam::{DMat4, DVec4};
 use std::fs;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
 
-/// A rendered image: linear colour, coverage and planar depth per pixel, row-major from the top.
+/// A rendered image, row-major from the top: linear colour, coverage, planar depth and the
+/// pixel-centre hit's surface normal, ids and distance.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Film {
     pub width: u32,
@@ -19,7 +24,19 @@ pub struct Film {
     pub a: Vec<f32>,
     /// Planar view depth `d = t/sinθ`; `+inf` where the ray missed.
     pub z: Vec<f32>,
+    /// World-space unit surface normal (`N.X N.Y N.Z`), outward by the mesh's winding; 0 where
+    /// the ray missed.
+    pub normal: [Vec<f32>; 3],
+    /// The hit instance's index in the scene's instance order; [`NO_ID`] where the ray missed.
+    pub instance_id: Vec<u32>,
+    /// The hit triangle's index in its mesh's (OBJ) triangle order; [`NO_ID`] where missed.
+    pub primitive_id: Vec<u32>,
+    /// Euclidean distance `‖P − E‖` from the eye; `+inf` where the ray missed.
+    pub distance: Vec<f32>,
 }
+
+/// The id channels' value where no surface was hit.
+pub const NO_ID: u32 = u32::MAX;
 
 /// One pixel's values.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -27,6 +44,10 @@ pub struct Sample {
     pub rgb: [f32; 3],
     pub alpha: f32,
     pub depth: f32,
+    pub normal: [f32; 3],
+    pub instance: u32,
+    pub primitive: u32,
+    pub distance: f32,
 }
 
 impl Sample {
@@ -35,6 +56,10 @@ impl Sample {
         rgb: [0.0; 3],
         alpha: 0.0,
         depth: f32::INFINITY,
+        normal: [0.0; 3],
+        instance: NO_ID,
+        primitive: NO_ID,
+        distance: f32::INFINITY,
     };
 }
 
@@ -76,7 +101,124 @@ pub fn tiles(width: u32, height: u32) -> Vec<Tile> {
         .collect()
 }
 
+/// A run of consecutive pixels of every channel of a film, written one [`Sample`] at a time.
+struct Pixels<'a> {
+    r: &'a mut [f32],
+    g: &'a mut [f32],
+    b: &'a mut [f32],
+    a: &'a mut [f32],
+    z: &'a mut [f32],
+    normal: [&'a mut [f32]; 3],
+    instance_id: &'a mut [u32],
+    primitive_id: &'a mut [u32],
+    distance: &'a mut [f32],
+}
+
+impl<'a> Pixels<'a> {
+    fn of(film: &'a mut Film) -> Self {
+        let [nx, ny, nz] = &mut film.normal;
+        Self {
+            r: &mut film.r,
+            g: &mut film.g,
+            b: &mut film.b,
+            a: &mut film.a,
+            z: &mut film.z,
+            normal: [nx, ny, nz],
+            instance_id: &mut film.instance_id,
+            primitive_id: &mut film.primitive_id,
+            distance: &mut film.distance,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.z.len()
+    }
+
+    /// The first `n` pixels and the rest.
+    fn split_at(self, n: usize) -> (Self, Self) {
+        let [nx, ny, nz] = self.normal;
+        let (r, r2) = self.r.split_at_mut(n);
+        let (g, g2) = self.g.split_at_mut(n);
+        let (b, b2) = self.b.split_at_mut(n);
+        let (a, a2) = self.a.split_at_mut(n);
+        let (z, z2) = self.z.split_at_mut(n);
+        let (nx, nx2) = nx.split_at_mut(n);
+        let (ny, ny2) = ny.split_at_mut(n);
+        let (nz, nz2) = nz.split_at_mut(n);
+        let (instance_id, instance_id2) = self.instance_id.split_at_mut(n);
+        let (primitive_id, primitive_id2) = self.primitive_id.split_at_mut(n);
+        let (distance, distance2) = self.distance.split_at_mut(n);
+        (
+            Self {
+                r,
+                g,
+                b,
+                a,
+                z,
+                normal: [nx, ny, nz],
+                instance_id,
+                primitive_id,
+                distance,
+            },
+            Self {
+                r: r2,
+                g: g2,
+                b: b2,
+                a: a2,
+                z: z2,
+                normal: [nx2, ny2, nz2],
+                instance_id: instance_id2,
+                primitive_id: primitive_id2,
+                distance: distance2,
+            },
+        )
+    }
+
+    /// Consecutive runs of `n` pixels (the last may be shorter).
+    fn chunks(mut self, n: usize) -> Vec<Self> {
+        let mut chunks = Vec::new();
+        while self.len() > n {
+            let (head, tail) = self.split_at(n);
+            chunks.push(head);
+            self = tail;
+        }
+        chunks.push(self);
+        chunks
+    }
+
+    fn set(&mut self, k: usize, sample: &Sample) {
+        [self.r[k], self.g[k], self.b[k]] = sample.rgb;
+        self.a[k] = sample.alpha;
+        self.z[k] = sample.depth;
+        for (channel, value) in self.normal.iter_mut().zip(sample.normal) {
+            channel[k] = value;
+        }
+        self.instance_id[k] = sample.instance;
+        self.primitive_id[k] = sample.primitive;
+        self.distance[k] = sample.distance;
+    }
+}
+
 impl Film {
+    /// A film of `width × height` pixels, all zero (each is written before use).
+    fn zeroed(width: u32, height: u32) -> Self {
+        let pixels = width as usize * height as usize;
+        let channel = || vec![0.0; pixels];
+        Self {
+            width,
+            height,
+            r: channel(),
+            g: channel(),
+            b: channel(),
+            a: channel(),
+            z: channel(),
+            normal: [channel(), channel(), channel()],
+            instance_id: vec![0; pixels],
+            primitive_id: vec![0; pixels],
+            distance: channel(),
+        }
+    }
+
     /// Renders tile by tile in parallel: `render_tile` returns a tile's pixels row by row. The
     /// result does not depend on the thread count. `progress` advances once per tile.
     pub fn from_tiles(
@@ -88,28 +230,15 @@ impl Film {
         use rayon::prelude::*;
         let tiles = tiles(width, height);
         progress.set_length(tiles.len() as u64);
-        let pixels = width as usize * height as usize;
-        let mut film = Self {
-            width,
-            height,
-            r: vec![0.0; pixels],
-            g: vec![0.0; pixels],
-            b: vec![0.0; pixels],
-            a: vec![0.0; pixels],
-            z: vec![0.0; pixels],
-        };
-        // Bands (rows of tiles) own disjoint slices of the channels; the tiles of a band are
+        let mut film = Self::zeroed(width, height);
+        // Bands (rows of tiles) own disjoint runs of the channels; the tiles of a band are
         // rendered in parallel too, each into a small buffer that is then copied into its band.
         let tiles_across = width.div_ceil(TILE) as usize;
-        let band = TILE as usize * width as usize;
-        let Film { r, g, b, a, z, .. } = &mut film;
-        let bands = r.par_chunks_mut(band).zip(g.par_chunks_mut(band)).zip(
-            b.par_chunks_mut(band)
-                .zip(a.par_chunks_mut(band))
-                .zip(z.par_chunks_mut(band)),
-        );
-        bands.zip(tiles.par_chunks(tiles_across)).for_each(
-            |(((r, g), ((b, a), z)), band_tiles)| {
+        let bands = Pixels::of(&mut film).chunks(TILE as usize * width as usize);
+        bands
+            .into_par_iter()
+            .zip(tiles.par_chunks(tiles_across))
+            .for_each(|(mut band, band_tiles)| {
                 let rendered: Vec<Vec<Sample>> = band_tiles
                     .par_iter()
                     .map(|&tile| {
@@ -121,30 +250,23 @@ impl Film {
                     .collect();
                 let y0 = band_tiles[0].y0;
                 for (tile, samples) in band_tiles.iter().zip(rendered) {
-                    for ((i, j), sample) in tile.pixels().zip(samples) {
-                        let k = (j - y0) as usize * width as usize + i as usize;
-                        [r[k], g[k], b[k]] = sample.rgb;
-                        a[k] = sample.alpha;
-                        z[k] = sample.depth;
+                    for ((i, j), sample) in tile.pixels().zip(&samples) {
+                        band.set((j - y0) as usize * width as usize + i as usize, sample);
                     }
                 }
-            },
-        );
+            });
         film
     }
 
     /// A film of the given size from its pixels in row-major order.
     pub fn from_samples(width: u32, height: u32, samples: &[Sample]) -> Self {
-        let channel = |f: fn(&Sample) -> f32| samples.iter().map(f).collect::<Vec<f32>>();
-        Self {
-            width,
-            height,
-            r: channel(|s| s.rgb[0]),
-            g: channel(|s| s.rgb[1]),
-            b: channel(|s| s.rgb[2]),
-            a: channel(|s| s.alpha),
-            z: channel(|s| s.depth),
+        assert_eq!(samples.len(), width as usize * height as usize);
+        let mut film = Self::zeroed(width, height);
+        let mut pixels = Pixels::of(&mut film);
+        for (k, sample) in samples.iter().enumerate() {
+            pixels.set(k, sample);
         }
+        film
     }
 
     /// Number of pixels whose ray hit a surface.
@@ -152,20 +274,32 @@ impl Film {
         self.a.iter().filter(|&&a| a > 0.0).count()
     }
 
-    /// Writes `R, G, B, A, Z` as uncompressed 32-bit float OpenEXR, atomically; the channels move
-    /// into the encoder without a copy.
-    pub fn write_exr(self, path: &Path) -> Result<()> {
+    /// Writes `R G B A Z N.X N.Y N.Z` (32-bit float), `id.instance id.primitive` (32-bit uint)
+    /// and, if asked, `distance`, as uncompressed OpenEXR with `camera` in the header
+    /// ([`camera_attributes`]), atomically; the channels move into the encoder without a copy.
+    pub fn write_exr(self, path: &Path, camera: &Camera, aovs: Aovs) -> Result<()> {
+        let [nx, ny, nz] = self.normal;
+        let mut channels = vec![
+            ("R", FlatSamples::F32(self.r)),
+            ("G", FlatSamples::F32(self.g)),
+            ("B", FlatSamples::F32(self.b)),
+            ("A", FlatSamples::F32(self.a)),
+            ("Z", FlatSamples::F32(self.z)),
+            ("N.X", FlatSamples::F32(nx)),
+            ("N.Y", FlatSamples::F32(ny)),
+            ("N.Z", FlatSamples::F32(nz)),
+            ("id.instance", FlatSamples::U32(self.instance_id)),
+            ("id.primitive", FlatSamples::U32(self.primitive_id)),
+        ];
+        if aovs.distance {
+            channels.push(("distance", FlatSamples::F32(self.distance)));
+        }
         write_exr_channels(
             path,
             self.width,
             self.height,
-            vec![
-                ("R", self.r),
-                ("G", self.g),
-                ("B", self.b),
-                ("A", self.a),
-                ("Z", self.z),
-            ],
+            channels,
+            camera_attributes(camera),
         )
     }
 
@@ -212,20 +346,20 @@ impl Film {
     }
 }
 
-/// Writes named 32-bit float channels (each `width × height`, row-major) as one uncompressed
-/// scanline OpenEXR layer, atomically.
+/// Writes named channels (each `width × height`, row-major) as one uncompressed scanline OpenEXR
+/// layer with `attributes`, atomically.
 pub fn write_exr_channels(
     path: &Path,
     width: u32,
     height: u32,
-    channels: Vec<(&str, Vec<f32>)>,
+    channels: Vec<(&str, FlatSamples)>,
+    mut attributes: LayerAttributes,
 ) -> Result<()> {
     use exr::prelude::*;
     let list = channels
         .into_iter()
-        .map(|(name, data)| AnyChannel::new(name, FlatSamples::F32(data)))
+        .map(|(name, data)| AnyChannel::new(name, data))
         .collect::<Vec<_>>();
-    let mut attributes = LayerAttributes::default();
     attributes.software_name = Some(Text::from("quatrace"));
     let layer = Layer::new(
         (width as usize, height as usize),
@@ -243,6 +377,95 @@ pub fn write_exr_channels(
                 other => other.into(),
             })
     })
+}
+
+/// Channels written only on request (`--aov`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Aovs {
+    /// `distance`: the Euclidean distance from the eye.
+    pub distance: bool,
+}
+
+/// OpenEXR's `worldToCamera` as a column-vector matrix: camera space is RenderMan's (left-handed,
+/// x right, y up, z forward), so a point's `z` is its planar depth `(P − E)·N`.
+pub fn world_to_camera(camera: &Camera) -> DMat4 {
+    let (r, u, n, e) = (
+        camera.right(),
+        camera.up(),
+        camera.view_normal(),
+        camera.position,
+    );
+    DMat4::from_cols(
+        DVec4::new(r.x, u.x, n.x, 0.0),
+        DVec4::new(r.y, u.y, n.y, 0.0),
+        DVec4::new(r.z, u.z, n.z, 0.0),
+        DVec4::new(-r.dot(e), -u.dot(e), -n.dot(e), 1.0),
+    )
+}
+
+/// OpenEXR's `worldToNDC` as a column-vector matrix: after the homogeneous divide, x and y are
+/// RenderMan's NDC ((0, 0) the image's top-left corner, (1, 1) its bottom-right; pixel (i, j)'s
+/// centre at ((i + ½)/W, (j + ½)/H)), and z is `1/Z`, so that the inverse matrix applied to
+/// `(x, y, 1/Z, 1)` gives back the world point (homogeneously).
+pub fn world_to_ndc(camera: &Camera) -> DMat4 {
+    let t = (camera.fov_y / 2.0).tan();
+    let a = camera.aspect();
+    let projection = DMat4::from_cols(
+        DVec4::new(0.5 / (t * a), 0.0, 0.0, 0.0),
+        DVec4::new(0.0, -0.5 / t, 0.0, 0.0),
+        DVec4::new(0.5, 0.5, 0.0, 1.0),
+        DVec4::new(0.0, 0.0, 1.0, 0.0),
+    );
+    projection * world_to_camera(camera)
+}
+
+/// OpenEXR stores matrices for row vectors (`p' = p·M`, Imath): the transpose of a column-vector
+/// matrix, row by row — which is the column-vector matrix's columns in order.
+fn imath_matrix(m: DMat4) -> [f32; 16] {
+    m.to_cols_array().map(|x| x as f32)
+}
+
+/// What `Z` is, for the header.
+const DEPTH_DEFINITION: &str = "Z is the planar view depth (P - E).N = t/sin(theta) of the \
+pixel-centre ray's hit P (t: the ray parameter along the unnormalised direction); distance is |P - E|";
+
+/// What a pixel that saw nothing holds, for the header.
+const MISS_VALUES: &str =
+    "A = 0, Z = distance = +inf, N = (0, 0, 0), id.instance = id.primitive = 4294967295";
+
+/// The camera in the EXR header: OpenEXR's standard `worldToCamera` and `worldToNDC` (32-bit
+/// float, see [`world_to_camera`] and [`world_to_ndc`]) and the text attribute `quatrace.camera`:
+/// TOML in the scene file's `[camera]` syntax, exact to the last bit (`position`, `rotation` as
+/// `[x, y, z, w]`, `fov_y_deg`, `theta_deg`), plus `width`, `height`, `depth` (which depth `Z` is)
+/// and `miss` (what a missed pixel holds). One attribute rather than several, because the
+/// encoder writes extra attributes in hash order and the files must be identical run to run.
+pub fn camera_attributes(camera: &Camera) -> LayerAttributes {
+    use exr::meta::attribute::{AttributeValue, Text};
+    let mut attributes = LayerAttributes::default();
+    attributes.world_to_camera = Some(imath_matrix(world_to_camera(camera)));
+    attributes.world_to_normalized_device = Some(imath_matrix(world_to_ndc(camera)));
+    let (e, q) = (camera.position, camera.orientation);
+    let toml = format!(
+        "position = [{:?}, {:?}, {:?}]\nrotation = [{:?}, {:?}, {:?}, {:?}]\nfov_y_deg = {:?}\n\
+         theta_deg = {:?}\nwidth = {}\nheight = {}\ndepth = \"{DEPTH_DEFINITION}\"\n\
+         miss = \"{MISS_VALUES}\"\n",
+        e.x,
+        e.y,
+        e.z,
+        q.vector.x,
+        q.vector.y,
+        q.vector.z,
+        q.mass,
+        camera.fov_y.to_degrees(),
+        camera.theta.to_degrees(),
+        camera.width,
+        camera.height,
+    );
+    attributes.other.insert(
+        Text::from("quatrace.camera"),
+        AttributeValue::Text(Text::from(toml.as_str())),
+    );
+    attributes
 }
 
 /// Writes 8-bit RGB pixels as PNG, atomically.

@@ -6,8 +6,9 @@ use std::fmt;
 
 const GIB: f64 = (1u64 << 30) as f64;
 
-/// Bytes per pixel of one film: five `f32` channels plus the tile buffers and preview in flight.
-const FILM_BYTES_PER_PIXEL: u64 = 24;
+/// Bytes per pixel of one film: eleven 4-byte channels (colour, coverage, depth, normal, ids,
+/// distance) plus the tile buffers and preview in flight.
+const FILM_BYTES_PER_PIXEL: u64 = 48;
 /// Peak bytes per mesh triangle while its BVH is built and kept (obvhs's build arrays, the wide
 /// BVH, the leaf-ordered triangles; about 330 measured on the 1M-triangle sphere).
 const BVH_BYTES_PER_TRIANGLE: u64 = 400;
@@ -185,7 +186,7 @@ mod tests {
         let estimate = estimate(&default_scene(2000, 1000), RAY);
         assert_eq!(check(&estimate, estimate.total()), Ok(()));
         let message = check(&estimate, estimate.total() - 1).unwrap_err();
-        assert!(message.contains("images 0.04 GiB"), "{message}");
+        assert!(message.contains("images 0.09 GiB"), "{message}");
         assert!(message.contains("--memory-limit"), "{message}");
     }
 

@@ -55,7 +55,8 @@ impl<'a> Shader<'a> {
     /// Triangle `primitive` of `instance`, whose instance-space face normal is `local_normal`
     /// ([`face_normal`](crate::scene::face_normal)), seen along `direction`: base colour ×
     /// (ambient + diffuse |n·v|/(|n||v|)), two-sided, with planar depth `d = m/sinθ` from the mass
-    /// (= ray parameter) `mass`.
+    /// (= ray parameter) `mass`, the world normal `n` (the instance's normal matrix applied to the
+    /// face normal, made unit) and the distance `m‖D‖` from the eye.
     pub fn shade(
         &self,
         instance: u32,
@@ -65,19 +66,23 @@ impl<'a> Shader<'a> {
         mass: f64,
     ) -> Sample {
         let scene = self.scene;
-        let normal = self.normal_matrices[instance as usize] * local_normal;
-        let instance = &scene.instances[instance as usize];
-        let mesh = &scene.meshes[instance.mesh];
-        let cosine =
-            normal.dot(direction) / (normal.length_squared() * direction.length_squared()).sqrt();
+        let normal = (self.normal_matrices[instance as usize] * local_normal).normalize_or_zero();
+        let entry = &scene.instances[instance as usize];
+        let mesh = &scene.meshes[entry.mesh];
+        let direction_length = direction.length();
+        let cosine = normal.dot(direction) / direction_length;
         let light = 0.15 + 0.85 * cosine.abs() as f32;
-        let color = instance
+        let color = entry
             .color
             .unwrap_or_else(|| mesh.triangle_color(primitive as usize));
         Sample {
             rgb: (color * light).to_array(),
             alpha: 1.0,
             depth: scene.camera.depth_from_mass(mass) as f32,
+            normal: normal.as_vec3().to_array(),
+            instance,
+            primitive,
+            distance: (mass * direction_length) as f32,
         }
     }
 }

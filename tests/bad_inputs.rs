@@ -197,7 +197,7 @@ fn a_scene_beyond_the_memory_limit_is_refused_before_any_work() {
         "[image]\nwidth = 4000\nheight = 3000\n[[mesh]]\nname = \"s\"\nbuiltin = \"sphere\"\n\
                  segments = 400\n[[instance]]\nmesh = \"s\"\n";
     fs::write(dir.path().join("big.toml"), scene).unwrap();
-    // 12M pixels need 0.27 GiB for one image, the 320k-triangle sphere 0.12 GiB for its BVH.
+    // 12M pixels need 0.54 GiB for one image (0.3 is not enough for any command).
     for command in COMMANDS {
         let mut args = vec![command[0], "big.toml", "--memory-limit", "0.3"];
         args.extend_from_slice(&command[1..]);

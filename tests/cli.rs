@@ -15,6 +15,20 @@ const STATS_KEYS: &[&str] = &[
 ];
 use std::fs;
 
+/// The channels every image has.
+const CHANNELS: [&str; 10] = [
+    "A",
+    "B",
+    "G",
+    "N.X",
+    "N.Y",
+    "N.Z",
+    "R",
+    "Z",
+    "id.instance",
+    "id.primitive",
+];
+
 #[test]
 fn no_arguments_renders_the_default_scene_to_out() {
     let dir = tempfile::tempdir().unwrap();
@@ -22,8 +36,7 @@ fn no_arguments_renders_the_default_scene_to_out() {
     assert!(stderr.contains("Mrays/s"), "summary line: {stderr}");
     let exr = read_exr(&dir.path().join("out/render.exr"));
     assert_eq!((exr.width, exr.height), (960, 540));
-    let names: Vec<&str> = exr.channels.keys().map(String::as_str).collect();
-    assert_eq!(names, ["A", "B", "G", "R", "Z"]);
+    assert_eq!(exr.names(), CHANNELS);
     let png = fs::read(dir.path().join("out/render.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
     // Coverage and depth agree: A = 1 exactly where Z is finite.
@@ -253,8 +266,7 @@ fn raster_writes_the_same_layout_and_stats_keys() {
         ],
     );
     let exr = read_exr(&dir.path().join("out/raster.exr"));
-    let names: Vec<&str> = exr.channels.keys().map(String::as_str).collect();
-    assert_eq!(names, ["A", "B", "G", "R", "Z"]);
+    assert_eq!(exr.names(), CHANNELS);
     assert!(dir.path().join("out/raster.png").is_file());
     assert_stats_keys(
         &dir.path().join("s.json"),

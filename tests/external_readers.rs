@@ -49,11 +49,24 @@ fn openexr_and_openimageio_read_the_output() {
     let path = dir.path().join("o.exr");
     let path = path.to_str().unwrap();
     if let Some(header) = tool_output("exrheader", &[path]) {
-        for channel in ["A", "B", "G", "R", "Z"] {
+        for channel in ["A", "B", "G", "R", "Z", "N.X", "N.Y", "N.Z"] {
             assert!(
                 header.contains(&format!("    {channel}, 32-bit floating-point")),
                 "{header}"
             );
+        }
+        for channel in ["id.instance", "id.primitive"] {
+            assert!(
+                header.contains(&format!("    {channel}, 32-bit unsigned integer")),
+                "{header}"
+            );
+        }
+        for attribute in [
+            "worldToCamera (type m44f)",
+            "worldToNDC (type m44f)",
+            "quatrace.camera (type string)",
+        ] {
+            assert!(header.contains(attribute), "{attribute} in {header}");
         }
         assert!(
             header.contains("dataWindow (type box2i): (0 0) - (32 16)"),
@@ -61,10 +74,18 @@ fn openexr_and_openimageio_read_the_output() {
         );
     }
     if let Some(info) = tool_output("iinfo", &["-v", path]) {
+        let types = "float/float/float/float/float/float/float/float/uint/uint";
         assert!(
-            info.contains("33 x   17, 5 channel, float openexr"),
+            info.contains(&format!("33 x   17, 10 channel, {types} openexr")),
             "{info}"
         );
-        assert!(info.contains("channel list: R, G, B, A, Z"), "{info}");
+        assert!(
+            info.contains(
+                "channel list: R (float), G (float), B (float), A (float), Z (float), N.X (float), \
+                 N.Y (float), N.Z (float), id.instance (uint), id.primitive (uint)"
+            ),
+            "{info}"
+        );
+        assert!(info.contains("worldToNDC: "), "{info}");
     }
 }

@@ -28,11 +28,19 @@ pub fn quatrace_ok(dir: &Path, args: &[&str]) -> String {
     stderr
 }
 
-/// An EXR read back: size and each channel by name.
+/// An EXR read back: size, each float channel by name, each 32-bit uint channel by name, and the
+/// header's camera attributes.
 pub struct Exr {
     pub width: usize,
     pub height: usize,
     pub channels: BTreeMap<String, Vec<f32>>,
+    pub ids: BTreeMap<String, Vec<u32>>,
+    /// `worldToNDC` (row-vector layout, as stored).
+    pub world_to_ndc: Option<[f32; 16]>,
+    /// `worldToCamera` (row-vector layout, as stored).
+    pub world_to_camera: Option<[f32; 16]>,
+    /// The `quatrace.camera` text attribute.
+    pub quatrace_camera: Option<String>,
 }
 
 impl Exr {
@@ -40,6 +48,24 @@ impl Exr {
         self.channels
             .get(name)
             .unwrap_or_else(|| panic!("no channel {name}"))
+    }
+
+    pub fn id(&self, name: &str) -> &[u32] {
+        self.ids
+            .get(name)
+            .unwrap_or_else(|| panic!("no id channel {name}"))
+    }
+
+    /// Every channel name, in the file's (alphabetical) order.
+    pub fn names(&self) -> Vec<&str> {
+        let mut names: Vec<&str> = self
+            .channels
+            .keys()
+            .chain(self.ids.keys())
+            .map(String::as_str)
+            .collect();
+        names.sort();
+        names
     }
 }
 
@@ -54,22 +80,34 @@ pub fn read_exr(path: &Path) -> Exr {
         .from_file(path)
         .expect("a readable EXR");
     let size = image.layer_data.size;
-    let channels = image
-        .layer_data
-        .channel_data
-        .list
-        .iter()
-        .map(|c| {
-            (
-                c.name.to_string(),
-                c.sample_data.values_as_f32().collect::<Vec<f32>>(),
-            )
-        })
-        .collect();
+    let (mut channels, mut ids) = (BTreeMap::new(), BTreeMap::new());
+    for c in &image.layer_data.channel_data.list {
+        let name = c.name.to_string();
+        match &c.sample_data {
+            FlatSamples::U32(values) => {
+                ids.insert(name, values.clone());
+            }
+            samples => {
+                channels.insert(name, samples.values_as_f32().collect());
+            }
+        }
+    }
+    let attributes = &image.layer_data.attributes;
+    let quatrace_camera = attributes
+        .other
+        .get(&Text::from("quatrace.camera"))
+        .map(|value| match value {
+            exr::meta::attribute::AttributeValue::Text(text) => text.to_string(),
+            other => panic!("quatrace.camera is {other:?}"),
+        });
     Exr {
         width: size.width(),
         height: size.height(),
         channels,
+        ids,
+        world_to_ndc: attributes.world_to_normalized_device,
+        world_to_camera: attributes.world_to_camera,
+        quatrace_camera,
     }
 }
 
