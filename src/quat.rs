@@ -101,6 +101,27 @@ impl Quaternion {
         self.mass * other.mass + self.vector.dot(other.vector)
     }
 
+    /// **Slerp** (MATH.md, key-frame animation): `sin((1−t)φ)/sinφ · q₁ + sin(tφ)/sinφ · q₂` with
+    /// `cos φ = q₁·q₂`, along the short arc (`q₂` negated when `q₁·q₂ < 0`, the same rotation), and
+    /// normalised lerp where `φ` is too small for the quotient. For unit `q₁, q₂` and `t ∈ [0, 1]`
+    /// the result is a unit quaternion turning at constant angular velocity from `q₁` to `q₂`.
+    pub fn slerp(self, other: Self, t: f64) -> Self {
+        let cos_phi = self.dot(other);
+        let (other, cos_phi) = if cos_phi < 0.0 {
+            (-other, -cos_phi)
+        } else {
+            (other, cos_phi)
+        };
+        let blend = if cos_phi > 1.0 - 1e-12 {
+            self * (1.0 - t) + other * t
+        } else {
+            let phi = cos_phi.min(1.0).acos();
+            let sin_phi = phi.sin();
+            self * (((1.0 - t) * phi).sin() / sin_phi) + other * ((t * phi).sin() / sin_phi)
+        };
+        blend.normalized().unwrap_or(self)
+    }
+
     /// The point `O + v/m` that a mass-point with mass `m ≠ 0` stands for.
     pub fn point(self) -> Option<DVec3> {
         (self.mass != 0.0).then(|| self.vector / self.mass)

@@ -218,4 +218,96 @@ proptest! {
         // And the hit projects back onto the same image-plane point.
         assert_close(mp.point().unwrap(), image_point.vector, 1e-9);
     }
+
+    /// Slerp stays on the unit sphere, ends at its keys, and turns at constant angular velocity:
+    /// the rotation from q₁ to slerp(t) is t times the angle from q₁ to q₂, about one fixed axis.
+    #[test]
+    fn slerp_is_unit_and_turns_at_constant_angular_velocity(
+        q1 in unit_quaternion(), q2 in unit_quaternion(), t in 0.0..1.0f64
+    ) {
+        let q = q1.slerp(q2, t);
+        prop_assert!((q.norm() - 1.0).abs() <= 1e-14);
+        // The relative rotation r = q₂ q₁* as an axis and a short-arc angle (independently of slerp).
+        let r = q2 * q1.conjugate();
+        let r = if r.mass < 0.0 { -r } else { r };
+        let angle = 2.0 * r.vector.length().atan2(r.mass);
+        if r.vector.length() > 1e-6 {
+            let axis = r.vector.normalize();
+            let expected = Quaternion::from_axis_angle(axis, t * angle) * q1;
+            let same_rotation = q.dot(expected).abs();
+            prop_assert!((same_rotation - 1.0).abs() <= 1e-12, "{q:?} vs {expected:?}");
+        }
+        let ends = [(0.0, q1), (1.0, q2)];
+        for (t, key) in ends {
+            prop_assert!((q1.slerp(q2, t).dot(key).abs() - 1.0).abs() <= 1e-12);
+        }
+    }
+}
+
+/// Nearly equal keys take the normalised-lerp branch and still give unit quaternions between them.
+#[test]
+fn slerp_of_nearly_equal_keys_is_unit() {
+    let q1 = Quaternion::from_axis_angle(DVec3::Y, 0.3);
+    let q2 = Quaternion::from_axis_angle(DVec3::Y, 0.3 + 1e-9);
+    for k in 0..=10 {
+        let q = q1.slerp(q2, f64::from(k) / 10.0);
+        assert!((q.norm() - 1.0).abs() <= 1e-15);
+        assert!(q.dot(q1) > 1.0 - 1e-15);
+    }
+    // Opposite signs are the same rotation: the short arc is taken, not the long way round.
+    let q = q1.slerp(-q1, 0.5);
+    assert!((q.dot(q1).abs() - 1.0).abs() <= 1e-15);
+}
+
+/// The seed's argument for quaternions: compose 10⁶ small rotations as renormalised quaternion
+/// products and as `DMat3` products (which cannot be renormalised so simply). The quaternion stays
+/// orthonormal to rounding; the matrix drifts away from orthonormality.
+#[test]
+fn renormalised_quaternions_do_not_drift_and_matrices_do() {
+    let (quaternion_drift, matrix_drift, quaternion_error, matrix_error) =
+        composition_drift(1_000_000);
+    assert!(quaternion_drift < 1e-14, "quaternion {quaternion_drift:e}");
+    assert!(
+        matrix_drift > 100.0 * quaternion_drift.max(1e-16),
+        "matrix {matrix_drift:e} vs quaternion {quaternion_drift:e}"
+    );
+    // And the renormalised quaternion stays nearer the exact rotation too.
+    assert!(
+        quaternion_error < 1e-12 && matrix_error > 10.0 * quaternion_error,
+        "from exact: quaternion {quaternion_error:e}, matrix {matrix_error:e}"
+    );
+}
+
+/// Composes `steps` rotations by 10⁻³ rad about one tilted axis, as renormalised quaternion
+/// products and as `DMat3` products. Returns, for the quaternion then the matrix, the largest entry
+/// of `MᵀM − I` (distance from orthonormal) and of `M − R` with `R` the exact rotation by the total
+/// angle.
+fn composition_drift(steps: u32) -> (f64, f64, f64, f64) {
+    let axis = DVec3::new(1.0, 2.0, 3.0).normalize();
+    let delta = 1e-3;
+    let (step_q, step_m) = (
+        Quaternion::from_axis_angle(axis, delta),
+        DMat3::from_axis_angle(axis, delta),
+    );
+    let (mut q, mut m) = (Quaternion::IDENTITY, DMat3::IDENTITY);
+    for _ in 0..steps {
+        q = (step_q * q).normalized().unwrap();
+        m = step_m * m;
+    }
+    let q_matrix = DMat3::from_cols(q.rotate(DVec3::X), q.rotate(DVec3::Y), q.rotate(DVec3::Z));
+    let exact = DMat3::from_axis_angle(axis, delta * f64::from(steps));
+    let largest = |a: DMat3| a.to_cols_array().iter().fold(0.0f64, |x, y| x.max(y.abs()));
+    let off_orthonormal = |a: DMat3| largest(a.transpose() * a - DMat3::IDENTITY);
+    let off_exact = |a: DMat3| largest(a - exact);
+    let figures = (
+        off_orthonormal(q_matrix),
+        off_orthonormal(m),
+        off_exact(q_matrix),
+        off_exact(m),
+    );
+    println!(
+        "{steps} rotations: from orthonormal quaternion {:.1e}, matrix {:.1e}; from exact quaternion {:.1e}, matrix {:.1e}",
+        figures.0, figures.1, figures.2, figures.3
+    );
+    figures
 }
