@@ -107,6 +107,7 @@ fn instance_grid(mesh: Mesh, count: usize, columns: usize, width: u32, height: u
         framed_bounds: None,
         meshes: vec![mesh],
         instances,
+        animation: Default::default(),
         warnings: Vec::new(),
     }
 }
@@ -123,6 +124,7 @@ pub fn scene(name: &str, width: u32, height: u32) -> Option<Scene> {
             transform: InstanceTransform::default(),
             color: None,
         }],
+        animation: Default::default(),
         warnings: Vec::new(),
     };
     Some(match name {

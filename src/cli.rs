@@ -123,6 +123,11 @@ struct SceneArgs {
     #[arg(short, long)]
     quiet: bool,
 
+    /// Pose the scene's key-frame animation at this frame (fractions interpolate too)
+    /// [default: 0]. Before the first key and after the last, the nearest key holds.
+    #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = finite)]
+    frame: Option<f64>,
+
     /// Refuse to start when the estimated memory (meshes, BVH, raster triangles, images) exceeds
     /// this many GiB [default: three quarters of the machine's physical memory].
     #[arg(long, value_name = "GiB", value_parser = positive)]
@@ -144,6 +149,11 @@ struct OutputArgs {
     /// the matching .png].
     #[arg(short, long, value_name = "OUT.exr")]
     output: Option<PathBuf>,
+
+    /// Render the key-frame animation's frames A to B (inclusive, integers) into OUT_AAAA.exr …
+    /// OUT_BBBB.exr (and likewise every other output), instead of one image into OUT.exr.
+    #[arg(long, value_name = "A..B", value_parser = frame_range, conflicts_with = "frame")]
+    frames: Option<(i64, i64)>,
 
     /// Extra EXR channels: `distance` (Euclidean distance from the eye, +inf where missed).
     /// Always written: R G B A Z, N.X N.Y N.Z, id.instance id.primitive.
@@ -198,6 +208,30 @@ struct CheckArgs {
     /// Write the report as JSON.
     #[arg(long, value_name = "F.json")]
     json: Option<PathBuf>,
+}
+
+/// The most frames one `--frames` renders.
+const MAX_FRAMES: i64 = 100_000;
+
+fn frame_range(text: &str) -> Result<(i64, i64), String> {
+    let parse = |s: &str| s.trim().parse::<i64>().ok();
+    match text.split_once("..").map(|(a, b)| (parse(a), parse(b))) {
+        Some((Some(a), Some(b))) if a <= b && b - a < MAX_FRAMES => Ok((a, b)),
+        Some((Some(a), Some(b))) if a <= b => {
+            Err(format!("'{text}' is more than {MAX_FRAMES} frames"))
+        }
+        Some((Some(_), Some(_))) => Err(format!("'{text}': the first frame comes after the last")),
+        _ => Err(format!(
+            "'{text}' is not a range of whole frames like 0..24"
+        )),
+    }
+}
+
+fn finite(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(x) if x.is_finite() => Ok(x),
+        _ => Err(format!("'{text}' is not a finite number")),
+    }
 }
 
 fn positive(text: &str) -> Result<f64, String> {
@@ -332,6 +366,28 @@ fn check_output_paths<'a>(
 struct Outputs {
     exr: PathBuf,
     png: Option<PathBuf>,
+    depth_png: Option<PathBuf>,
+    stats: Option<PathBuf>,
+}
+
+impl Outputs {
+    /// The files of one frame of a sequence: `NAME_0007.EXT` for `NAME.EXT` at frame 7.
+    fn for_frame(&self, frame: i64) -> Self {
+        let numbered = |path: &PathBuf| {
+            let stem = path.file_stem().unwrap_or_default().to_string_lossy();
+            let name = match path.extension() {
+                Some(ext) => format!("{stem}_{frame:04}.{}", ext.to_string_lossy()),
+                None => format!("{stem}_{frame:04}"),
+            };
+            path.with_file_name(name)
+        };
+        Self {
+            exr: numbered(&self.exr),
+            png: self.png.as_ref().map(numbered),
+            depth_png: self.depth_png.as_ref().map(numbered),
+            stats: self.stats.as_ref().map(numbered),
+        }
+    }
 }
 
 /// `-o` omitted: `out/NAME.exr` and `out/NAME.png` (creating `out/`).
@@ -340,6 +396,8 @@ fn resolve_outputs(args: &OutputArgs, default_name: &str) -> Result<Outputs> {
         Some(exr) => Outputs {
             exr: exr.clone(),
             png: args.png.clone(),
+            depth_png: args.depth_png.clone(),
+            stats: args.stats.clone(),
         },
         None => {
             std::fs::create_dir_all("out")
@@ -351,6 +409,8 @@ fn resolve_outputs(args: &OutputArgs, default_name: &str) -> Result<Outputs> {
                         .clone()
                         .unwrap_or_else(|| format!("out/{default_name}.png").into()),
                 ),
+                depth_png: args.depth_png.clone(),
+                stats: args.stats.clone(),
             }
         }
     };
@@ -358,8 +418,8 @@ fn resolve_outputs(args: &OutputArgs, default_name: &str) -> Result<Outputs> {
         [
             Some(&outputs.exr),
             outputs.png.as_ref(),
-            args.depth_png.as_ref(),
-            args.stats.as_ref(),
+            outputs.depth_png.as_ref(),
+            outputs.stats.as_ref(),
         ],
         args.input.scene.as_deref(),
     )?;
@@ -399,6 +459,9 @@ fn load(input: &SceneArgs, paths: memory::Paths) -> Result<(Scene, f64)> {
         crate::scene::check_image_size(w, h)
             .map_err(|(_, m)| usage(format!("--width/--height: {m}")))?;
         scene.set_resolution(w, h);
+    }
+    if let Some(frame) = input.frame {
+        scene.set_frame(frame);
     }
     let limit = input
         .memory_limit
@@ -500,8 +563,25 @@ fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
         ray_trace: method == Method::RayTrace,
         rasterize: method == Method::Rasterize,
     };
-    let (scene, load_ms) = load(&args.input, paths)?;
-    let image = make_image(&scene, method, &args.input);
+    let (mut scene, load_ms) = load(&args.input, paths)?;
+    match args.frames {
+        None => render_frame(args, method, &scene, &outputs, load_ms),
+        Some((first, last)) => (first..=last).try_for_each(|frame| {
+            scene.set_frame(frame as f64);
+            render_frame(args, method, &scene, &outputs.for_frame(frame), load_ms)
+        }),
+    }
+}
+
+/// Makes one image of the scene as posed and writes its outputs.
+fn render_frame(
+    args: &OutputArgs,
+    method: Method,
+    scene: &Scene,
+    outputs: &Outputs,
+    load_ms: f64,
+) -> Result<()> {
+    let image = make_image(scene, method, &args.input);
     let film = image.film;
     let (width, height, covered_pixels) = (film.width, film.height, film.covered_pixels());
 
@@ -509,7 +589,7 @@ fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
     if let Some(png) = &outputs.png {
         film.write_png(png)?;
     }
-    if let Some(depth_png) = &args.depth_png {
+    if let Some(depth_png) = &outputs.depth_png {
         film.write_depth_png(depth_png)?;
     }
     let aovs = crate::film::Aovs {
@@ -562,7 +642,7 @@ fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
             outputs.exr.display()
         );
     }
-    if let Some(path) = &args.stats {
+    if let Some(path) = &outputs.stats {
         write_json(path, &stats)?;
     }
     if stats.covered_pixels == 0 && !scene.instances.is_empty() && !args.input.quiet {

@@ -169,6 +169,22 @@ fn bad_flags_are_usage_errors() {
         "--threads",
     );
     assert_usage_error(&["render", "s.toml", "-o", "o.exr", "--bogus"], "--bogus");
+    for frames in ["5..2", "a..b", "3", "0..1000000"] {
+        assert_usage_error(
+            &["render", "s.toml", "-o", "o.exr", "--frames", frames],
+            "--frames",
+        );
+    }
+    assert_usage_error(
+        &[
+            "render", "s.toml", "-o", "o.exr", "--frames", "0..3", "--frame", "1",
+        ],
+        "cannot be used with",
+    );
+    assert_usage_error(
+        &["render", "s.toml", "-o", "o.exr", "--frame", "nan"],
+        "--frame",
+    );
     for limit in ["0", "nan", "inf", "lots"] {
         assert_usage_error(
             &["render", "s.toml", "-o", "o.exr", "--memory-limit", limit],

@@ -40,6 +40,7 @@ fn scene_of(meshes: Vec<Mesh>, instances: Vec<Instance>) -> Scene {
         framed_bounds: Some(bounds),
         meshes,
         instances,
+        animation: Default::default(),
         warnings: vec![],
     }
 }

@@ -23,6 +23,7 @@
 //! ```
 //! Without a `[camera]`, a camera is placed that frames the scene's bounding box.
 
+pub mod animation;
 pub mod builtin;
 mod obj;
 mod plain_obj;
@@ -30,6 +31,7 @@ mod spec;
 
 use crate::camera::Camera;
 use crate::transform::InstanceTransform;
+pub use animation::{Animation, Key, Track};
 use glam::{DVec3, Vec3};
 use std::f64::consts::FRAC_PI_2;
 use std::path::{Path, PathBuf};
@@ -139,6 +141,8 @@ pub struct Scene {
     pub framed_bounds: Option<(DVec3, DVec3)>,
     pub meshes: Vec<Mesh>,
     pub instances: Vec<Instance>,
+    /// Key-frame tracks of the camera and instances; [`Scene::set_frame`] poses them.
+    pub animation: Animation,
     /// Recoverable problems, each reported once (renormalised quaternions, degenerate triangles).
     pub warnings: Vec<String>,
 }
@@ -203,6 +207,7 @@ impl Scene {
             framed_bounds: Some(bounds),
             meshes,
             instances,
+            animation: Animation::default(),
             warnings,
         })
     }
@@ -213,6 +218,20 @@ impl Scene {
             Some(bounds) => framing_camera(bounds, width, height),
             None => self.camera.with_resolution(width, height),
         };
+    }
+
+    /// Poses the camera and the instances that have key frames as they are at `frame`
+    /// ([`Track::at`]: linear positions, slerped rotations); the rest stay as they are.
+    pub fn set_frame(&mut self, frame: f64) {
+        if let Some(track) = &self.animation.camera {
+            let (position, rotation) = track.at(frame);
+            let c = &self.camera;
+            self.camera = Camera::new(position, rotation, c.fov_y, c.theta, c.width, c.height);
+        }
+        for (index, track) in &self.animation.instances {
+            let transform = &mut self.instances[*index].transform;
+            (transform.translation, transform.rotation) = track.at(frame);
+        }
     }
 
     /// Total triangles over all instances (what the renderer sees).

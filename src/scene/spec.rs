@@ -1,7 +1,8 @@
 //! The TOML scene format (see the module docs of `scene`) and its validation into a [`Scene`].
 
 use super::{
-    builtin, framing_camera, obj, world_bounds, Instance, Mesh, Scene, SceneError, MAX_COORDINATE,
+    builtin, framing_camera, obj, world_bounds, Animation, Instance, Key, Mesh, Scene, SceneError,
+    Track, MAX_COORDINATE,
 };
 use crate::camera::{look_at_orientation, Camera, LookAtError};
 use crate::quat::Quaternion;
@@ -57,6 +58,32 @@ struct CameraSpec {
     angle_deg: Option<Number>,
     fov_y_deg: Option<Number>,
     theta_deg: Option<Number>,
+    keyframes: Option<Vec<CameraKeySpec>>,
+}
+
+/// A camera key: a field left out keeps the camera's static value.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraKeySpec {
+    frame: Number,
+    position: Option<Vec3Spec>,
+    rotation: Option<[Number; 4]>,
+}
+
+/// An instance key: a field left out keeps the instance's static value.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InstanceKeySpec {
+    frame: Number,
+    translation: Option<Vec3Spec>,
+    rotation: Option<[Number; 4]>,
+}
+
+/// A key of either kind, as `Context::track` reads it.
+struct KeySpec {
+    frame: Number,
+    position: Option<Vec3Spec>,
+    rotation: Option<[Number; 4]>,
 }
 
 #[derive(Deserialize)]
@@ -90,6 +117,7 @@ struct InstanceSpec {
     angle_deg: Option<Number>,
     scale: Option<ScaleSpec>,
     color: Option<Vec3Spec>,
+    keyframes: Option<Vec<InstanceKeySpec>>,
 }
 
 #[derive(Deserialize)]
@@ -107,6 +135,15 @@ struct OrientationSpec {
     up: Option<Vec3Spec>,
     axis: Option<Vec3Spec>,
     angle_deg: Option<Number>,
+}
+
+/// A number for a message: in scientific notation when plain digits would run long.
+fn readable(x: f64) -> String {
+    if x != 0.0 && !(1e-4..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
 }
 
 /// Validation context: the file problems are reported against, and the warnings collected.
@@ -142,7 +179,12 @@ impl Context<'_> {
         if v.abs().max_element() > MAX_COORDINATE {
             return Err(self.error(
                 field,
-                format!("[{x}, {y}, {z}] is beyond the supported magnitude {MAX_COORDINATE:e}"),
+                format!(
+                    "[{}, {}, {}] is beyond the supported magnitude {MAX_COORDINATE:e}",
+                    readable(x),
+                    readable(y),
+                    readable(z)
+                ),
             ));
         }
         Ok(v)
@@ -199,6 +241,49 @@ impl Context<'_> {
             );
         }
         Ok(q * (1.0 / norm))
+    }
+
+    /// The key frames under `prefix.keyframes` (`position_name` being `position` or
+    /// `translation`), fields left out taking the static pose: at least one key, finite frames in
+    /// strictly increasing order, positions and rotations validated like the static ones.
+    fn track(
+        &mut self,
+        prefix: &str,
+        position_name: &str,
+        keys: Vec<KeySpec>,
+        (position, rotation): (DVec3, Quaternion),
+    ) -> Result<Track, SceneError> {
+        let mut parsed: Vec<Key> = Vec::with_capacity(keys.len());
+        for (k, spec) in keys.into_iter().enumerate() {
+            let field = |name: &str| format!("{prefix}.keyframes[{k}].{name}");
+            let frame = self.finite(&field("frame"), spec.frame)?;
+            if let Some(previous) = parsed.last().filter(|p| p.frame >= frame) {
+                return Err(self.error(
+                    &field("frame"),
+                    format!(
+                        "{frame} must come after the previous key's frame {}",
+                        previous.frame
+                    ),
+                ));
+            }
+            parsed.push(Key {
+                frame,
+                position: match spec.position {
+                    Some(p) => self.vector(&field(position_name), p)?,
+                    None => position,
+                },
+                rotation: match spec.rotation {
+                    Some(q) => self.unit_quaternion(&field("rotation"), q)?,
+                    None => rotation,
+                },
+            });
+        }
+        Track::new(parsed).ok_or_else(|| {
+            self.error(
+                &format!("{prefix}.keyframes"),
+                "needs at least one key (or leave it out)",
+            )
+        })
     }
 
     fn orientation(
@@ -270,27 +355,37 @@ pub(super) fn parse(text: &str, file: &Path, base: &Path) -> Result<Scene, Scene
     };
     let (width, height) = image_size(&cx, spec.image.as_ref())?;
     let meshes = meshes(&mut cx, &spec.mesh, base)?;
-    let instances = instances(&mut cx, spec.instance, &meshes)?;
+    let (instances, instance_tracks) = instances(&mut cx, spec.instance, &meshes)?;
     if instances.is_empty() {
         cx.warn(
             "instance",
             "the scene places no [[instance]]: the image will be empty",
         );
     }
-    let (camera, framed_bounds) = match spec.camera {
-        Some(c) => (camera(&mut cx, c, width, height)?, None),
+    let (camera, framed_bounds, camera_track) = match spec.camera {
+        Some(c) => {
+            let (camera, track) = camera(&mut cx, c, width, height)?;
+            (camera, None, track)
+        }
         None => {
             let bounds = world_bounds(&meshes, &instances);
-            (framing_camera(bounds, width, height), Some(bounds))
+            (framing_camera(bounds, width, height), Some(bounds), None)
         }
     };
-    Ok(Scene {
+    let mut scene = Scene {
         camera,
         framed_bounds,
         meshes,
         instances,
+        animation: Animation {
+            camera: camera_track,
+            instances: instance_tracks,
+        },
         warnings: cx.warnings,
-    })
+    };
+    // An animated scene starts at frame 0 (a key-less object keeps its static pose).
+    scene.set_frame(0.0);
+    Ok(scene)
 }
 
 /// A TOML error located by line and column, with the nearest valid key suggested for an unknown one.
@@ -381,7 +476,13 @@ pub fn check_image_size(width: u32, height: u32) -> Result<(), (&'static str, St
     Ok(())
 }
 
-fn camera(cx: &mut Context, c: CameraSpec, width: u32, height: u32) -> Result<Camera, SceneError> {
+/// The camera and its key frames, if any.
+fn camera(
+    cx: &mut Context,
+    c: CameraSpec,
+    width: u32,
+    height: u32,
+) -> Result<(Camera, Option<Track>), SceneError> {
     let position = cx.vector("camera.position", c.position)?;
     let orientation = cx.orientation(
         "camera",
@@ -396,14 +497,22 @@ fn camera(cx: &mut Context, c: CameraSpec, width: u32, height: u32) -> Result<Ca
     )?;
     let fov_y = cx.angle_in_open_range("camera.fov_y_deg", c.fov_y_deg, 45.0)?;
     let theta = cx.angle_in_open_range("camera.theta_deg", c.theta_deg, 90.0)?;
-    Ok(Camera::new(
-        position,
-        orientation,
-        fov_y,
-        theta,
-        width,
-        height,
-    ))
+    let track = c
+        .keyframes
+        .map(|keys| {
+            let keys = keys
+                .into_iter()
+                .map(|k| KeySpec {
+                    frame: k.frame,
+                    position: k.position,
+                    rotation: k.rotation,
+                })
+                .collect();
+            cx.track("camera", "position", keys, (position, orientation))
+        })
+        .transpose()?;
+    let camera = Camera::new(position, orientation, fov_y, theta, width, height);
+    Ok((camera, track))
 }
 
 fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>, SceneError> {
@@ -512,18 +621,21 @@ fn instances(
     cx: &mut Context,
     specs: Vec<InstanceSpec>,
     meshes: &[Mesh],
-) -> Result<Vec<Instance>, SceneError> {
+) -> Result<(Vec<Instance>, Vec<(usize, Track)>), SceneError> {
     let index: HashMap<&str, usize> = meshes
         .iter()
         .enumerate()
         .map(|(i, m)| (m.name.as_str(), i))
         .collect();
     let bounds: Vec<(DVec3, DVec3)> = meshes.iter().map(Mesh::bounds).collect();
-    specs
-        .into_iter()
-        .enumerate()
-        .map(|(i, spec)| instance(cx, i, spec, &index, &bounds))
-        .collect()
+    let mut instances = Vec::with_capacity(specs.len());
+    let mut tracks = Vec::new();
+    for (i, spec) in specs.into_iter().enumerate() {
+        let (instance, track) = instance(cx, i, spec, &index, &bounds)?;
+        instances.push(instance);
+        tracks.extend(track.map(|track| (i, track)));
+    }
+    Ok((instances, tracks))
 }
 
 fn instance(
@@ -532,7 +644,7 @@ fn instance(
     spec: InstanceSpec,
     index: &HashMap<&str, usize>,
     mesh_bounds: &[(DVec3, DVec3)],
-) -> Result<Instance, SceneError> {
+) -> Result<(Instance, Option<Track>), SceneError> {
     let prefix = format!("instance[{i}]");
     let field = |name: &str| format!("{prefix}.{name}");
     let Some(&mesh) = index.get(spec.mesh.as_str()) else {
@@ -585,23 +697,42 @@ fn instance(
         scale,
     };
     let color = cx.color(&field("color"), spec.color)?;
+    let track = spec
+        .keyframes
+        .map(|keys| {
+            let keys = keys
+                .into_iter()
+                .map(|k| KeySpec {
+                    frame: k.frame,
+                    position: k.translation,
+                    rotation: k.rotation,
+                })
+                .collect();
+            cx.track(&prefix, "translation", keys, (translation, rotation))
+        })
+        .transpose()?;
+    // Every pose lies within the keys' (and the static pose's) placements: positions interpolate
+    // between keys, and a rotation moves no point farther from the translation.
+    let (lo, hi) = mesh_bounds[mesh];
+    let radius = lo.abs().max(hi.abs()).length() * scale.abs().max_element();
+    let key_translations = track.iter().flat_map(Track::positions);
+    for t in std::iter::once(translation).chain(key_translations) {
+        if t.abs().max_element() + radius > MAX_COORDINATE {
+            return Err(cx.error(
+                &prefix,
+                format!(
+                    "places mesh '{}' beyond the supported coordinate magnitude {MAX_COORDINATE:e}",
+                    spec.mesh
+                ),
+            ));
+        }
+    }
     let placed = Instance {
         mesh,
         transform,
         color,
     };
-    let (lo, hi) = mesh_bounds[mesh];
-    let (lo, hi) = placed.transform.world_from_local_box(lo, hi);
-    if lo.abs().max(hi.abs()).max_element() > MAX_COORDINATE {
-        return Err(cx.error(
-            &prefix,
-            format!(
-                "places mesh '{}' beyond the supported coordinate magnitude {MAX_COORDINATE:e}",
-                spec.mesh
-            ),
-        ));
-    }
-    Ok(placed)
+    Ok((placed, track))
 }
 
 #[cfg(test)]
