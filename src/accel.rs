@@ -400,6 +400,34 @@ impl Blas {
         );
     }
 
+    /// Whether any triangle is hit in instance space with `t` in `[NEAR_MASS, t_max]`: stops at
+    /// the first one found (any-hit traversal, for shadow rays).
+    fn any_hit(&self, ray: &PreparedRay, t_max: f32, stack: &mut TraversalStack) -> bool {
+        let mut box_ray = ray.ray;
+        box_ray.tmax = t_max;
+        let oct = octant_inv4(box_ray.direction);
+        let found = Cell::new(false);
+        traverse(
+            &self.bvh,
+            oct,
+            stack,
+            // Once something is found every node is culled, and the traversal drains its stack.
+            |node| {
+                if found.get() {
+                    0
+                } else {
+                    intersect_node(node, &box_ray, oct)
+                }
+            },
+            |slot| {
+                if !found.get() {
+                    found.set(ray.intersect(&self.triangles[slot], t_max).is_some());
+                }
+            },
+        );
+        found.get()
+    }
+
     /// The watertight test of the triangle in primitive `slot`, as a hit of `instance`.
     #[inline(always)]
     fn hit(
@@ -531,6 +559,36 @@ impl Accel {
             },
         );
         best
+    }
+
+    /// Whether anything lies on the world ray with `t` in `[NEAR_MASS, t_max]` (any-hit traversal:
+    /// the first hit found ends the search).
+    pub fn occluded(&self, world: &WorldRay, t_max: f32) -> bool {
+        let mut box_ray = PreparedRay::new(world.origin, world.direction).ray;
+        box_ray.tmax = t_max;
+        let oct = octant_inv4(box_ray.direction);
+        let (mut tlas_stack, mut blas_stack) = (TraversalStack::new(), TraversalStack::new());
+        let found = Cell::new(false);
+        traverse(
+            &self.tlas,
+            oct,
+            &mut tlas_stack,
+            |node| {
+                if found.get() {
+                    0
+                } else {
+                    intersect_node(node, &box_ray, oct)
+                }
+            },
+            |slot| {
+                if !found.get() {
+                    let entry = &self.instances[self.tlas.primitive_indices[slot] as usize];
+                    let local = entry.local_ray(world);
+                    found.set(self.blases[entry.blas].any_hit(&local, t_max, &mut blas_stack));
+                }
+            },
+        );
+        found.get()
     }
 
     /// The reference answer: every triangle of every instance, no BVH. For tests.

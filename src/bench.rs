@@ -96,6 +96,7 @@ fn instance_grid(mesh: Mesh, count: usize, columns: usize, width: u32, height: u
                 ),
             },
             color: None,
+            reflectance: 0.0,
         })
         .collect();
     let rows = count.div_ceil(columns);
@@ -108,6 +109,7 @@ fn instance_grid(mesh: Mesh, count: usize, columns: usize, width: u32, height: u
         meshes: vec![mesh],
         instances,
         animation: Default::default(),
+        lighting: Default::default(),
         warnings: Vec::new(),
     }
 }
@@ -123,8 +125,10 @@ pub fn scene(name: &str, width: u32, height: u32) -> Option<Scene> {
             mesh: 0,
             transform: InstanceTransform::default(),
             color: None,
+            reflectance: 0.0,
         }],
         animation: Default::default(),
+        lighting: Default::default(),
         warnings: Vec::new(),
     };
     Some(match name {

@@ -10,7 +10,7 @@ use crate::film::Film;
 use crate::memory;
 use crate::raster::rasterize;
 use crate::render::render;
-use crate::scene::{Scene, MAX_IMAGE_SIDE};
+use crate::scene::{Scene, MAX_IMAGE_SIDE, MAX_SAMPLES_PER_PIXEL};
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -122,6 +122,12 @@ struct SceneArgs {
     /// No progress bar and no summary line (warnings and errors are still printed).
     #[arg(short, long)]
     quiet: bool,
+
+    /// Camera rays per pixel for the colour (stratified, the same at any thread count), overriding
+    /// the scene's [render] spp; depth, normals and ids always come from the pixel-centre ray.
+    /// The ray tracer's only: the rasterizer takes one sample.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_SAMPLES_PER_PIXEL)))]
+    spp: Option<u32>,
 
     /// Pose the scene's key-frame animation at this frame (fractions interpolate too)
     /// [default: 0]. Before the first key and after the last, the nearest key holds.
@@ -463,6 +469,9 @@ fn load(input: &SceneArgs, paths: memory::Paths) -> Result<(Scene, f64)> {
     if let Some(frame) = input.frame {
         scene.set_frame(frame);
     }
+    if let Some(spp) = input.spp {
+        scene.lighting.samples_per_pixel = spp;
+    }
     let limit = input
         .memory_limit
         .map_or_else(memory::default_limit, memory::bytes_from_gib);
@@ -598,7 +607,13 @@ fn render_frame(
     film.write_exr(&outputs.exr, &scene.camera, aovs)?;
     let write_ms = milliseconds(start);
 
-    let pixels = f64::from(width) * f64::from(height);
+    // Camera rays: one per pixel for the rasterizer and for the ray tracer's depth, more when the
+    // ray tracer takes several colour samples (secondary rays are not counted).
+    let samples = match method {
+        Method::RayTrace => scene.lighting.samples_per_pixel,
+        Method::Rasterize => 1,
+    };
+    let camera_rays = f64::from(width) * f64::from(height) * f64::from(samples);
     let stats = Stats {
         triangles: scene.instanced_triangle_count(),
         mesh_triangles: scene.meshes.iter().map(|m| m.triangles.len()).sum(),
@@ -610,7 +625,7 @@ fn render_frame(
         trace_ms: image.trace_ms,
         raster_ms: (method == Method::Rasterize).then_some(image.trace_ms),
         write_ms,
-        mrays_per_s: pixels / (image.trace_ms * 1e3).max(1e-9),
+        mrays_per_s: camera_rays / (image.trace_ms * 1e3).max(1e-9),
         covered_pixels,
         bvh_bytes: image.bvh_bytes,
     };

@@ -303,7 +303,9 @@ impl Film {
         )
     }
 
-    /// Writes a tone-mapped sRGB preview, composited over a dark background, atomically.
+    /// Writes a tone-mapped sRGB preview, composited over a dark background (colour is
+    /// premultiplied by coverage, as in EXR: an uncovered pixel's colour, such as the environment
+    /// seen by a lit scene's camera ray, adds to the background), atomically.
     pub fn write_png(&self, path: &Path) -> Result<()> {
         let background = [0.05f32, 0.055, 0.07];
         let pixels = (0..self.r.len())
@@ -312,7 +314,7 @@ impl Film {
                 [self.r[i], self.g[i], self.b[i]]
                     .into_iter()
                     .zip(background)
-                    .map(move |(c, bg)| srgb8(c * a + bg * (1.0 - a)))
+                    .map(move |(c, bg)| srgb8(c + bg * (1.0 - a)))
             })
             .collect::<Vec<u8>>();
         write_rgb_png(path, self.width, self.height, &pixels)

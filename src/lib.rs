@@ -3,7 +3,8 @@
 //!
 //! Layout: [`quat`] (mass-points and sandwiches) → [`camera`] (rays and projection) →
 //! [`scene`] (TOML/OBJ loading) → [`transform`] (instances) → [`accel`] (two-level obvhs BVH) →
-//! [`render`] (tiles, shading, depth) → [`film`] (EXR/PNG output) → [`cli`] (the command line, which
+//! [`render`] (tiles, shading, depth) with
+//! [`lighting`] (lights, shadows, mirrors, pixel samples) → [`film`] (EXR/PNG output) → [`cli`] (the command line, which
 //! checks the [`memory`] budget before the work starts).
 
 pub mod accel;
@@ -12,6 +13,7 @@ pub mod camera;
 pub mod cli;
 pub mod depth_check;
 pub mod film;
+pub mod lighting;
 pub mod memory;
 pub mod quat;
 pub mod raster;

@@ -3,8 +3,9 @@
 
 use crate::accel::Accel;
 use crate::film::{Film, Sample};
+use crate::lighting::Tracer;
 use crate::scene::{Mesh, Scene};
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DVec3, Vec3};
 use indicatif::ProgressBar;
 
 /// Renders the scene's camera view, tracing each tile's primary rays as coherent packets (whose
@@ -13,14 +14,23 @@ use indicatif::ProgressBar;
 pub fn render(scene: &Scene, accel: &Accel, progress: &ProgressBar) -> Film {
     let camera = &scene.camera;
     let shader = Shader::new(scene);
+    let lighting = &scene.lighting;
+    let tracer = (lighting.is_lit() || lighting.samples_per_pixel > 1)
+        .then(|| Tracer::new(scene, accel, &shader));
     Film::from_tiles(camera.width, camera.height, progress, |tile| {
         tile.pixels()
             .zip(accel.intersect_primary(camera, tile))
             .map(|((i, j), hit)| {
-                hit.map_or(Sample::MISS, |hit| {
+                let mut sample = hit.map_or(Sample::MISS, |hit| {
                     let direction = camera.pixel_ray_direction(i, j);
                     shader.shade(hit.instance, hit.primitive, hit.normal, direction, hit.mass)
-                })
+                });
+                // Lights, mirrors and extra samples change the colour only: depth, normal and ids
+                // stay the pixel-centre ray's.
+                if let Some(tracer) = &tracer {
+                    sample.rgb = tracer.pixel_color(i, j, hit).to_array();
+                }
+                sample
             })
             .collect()
     })
@@ -65,25 +75,34 @@ impl<'a> Shader<'a> {
         direction: DVec3,
         mass: f64,
     ) -> Sample {
-        let scene = self.scene;
-        let normal = (self.normal_matrices[instance as usize] * local_normal).normalize_or_zero();
-        let entry = &scene.instances[instance as usize];
-        let mesh = &scene.meshes[entry.mesh];
+        let normal = self.world_normal(instance, local_normal);
         let direction_length = direction.length();
         let cosine = normal.dot(direction) / direction_length;
         let light = 0.15 + 0.85 * cosine.abs() as f32;
-        let color = entry
-            .color
-            .unwrap_or_else(|| mesh.triangle_color(primitive as usize));
         Sample {
-            rgb: (color * light).to_array(),
+            rgb: (self.base_color(instance, primitive) * light).to_array(),
             alpha: 1.0,
-            depth: scene.camera.depth_from_mass(mass) as f32,
+            depth: self.scene.camera.depth_from_mass(mass) as f32,
             normal: normal.as_vec3().to_array(),
             instance,
             primitive,
             distance: (mass * direction_length) as f32,
         }
+    }
+
+    /// The unit world normal of a face whose instance-space normal is `local_normal`: the
+    /// instance's normal matrix applied, then normalised (outward stays outward under mirroring).
+    pub fn world_normal(&self, instance: u32, local_normal: DVec3) -> DVec3 {
+        (self.normal_matrices[instance as usize] * local_normal).normalize_or_zero()
+    }
+
+    /// The base colour of triangle `primitive` of `instance`: the instance's override, else the
+    /// mesh's (per-triangle material) colour.
+    pub fn base_color(&self, instance: u32, primitive: u32) -> Vec3 {
+        let entry = &self.scene.instances[instance as usize];
+        entry
+            .color
+            .unwrap_or_else(|| self.scene.meshes[entry.mesh].triangle_color(primitive as usize))
     }
 }
 

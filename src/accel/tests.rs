@@ -29,6 +29,7 @@ fn one_instance_scene(mesh: Mesh) -> Scene {
         mesh: 0,
         transform: InstanceTransform::default(),
         color: None,
+        reflectance: 0.0,
     };
     scene_of(vec![mesh], vec![instance])
 }
@@ -41,6 +42,7 @@ fn scene_of(meshes: Vec<Mesh>, instances: Vec<Instance>) -> Scene {
         meshes,
         instances,
         animation: Default::default(),
+        lighting: Default::default(),
         warnings: vec![],
     }
 }
@@ -82,6 +84,7 @@ fn many_instances(n: usize, rng: &mut TestRng) -> Scene {
                 ),
             },
             color: None,
+            reflectance: 0.0,
         })
         .collect();
     scene_of(meshes, instances)
@@ -178,6 +181,7 @@ fn every_instance_of_a_tlas_leaf_is_found() {
                 ..Default::default()
             },
             color: None,
+            reflectance: 0.0,
         })
         .collect();
     let scene = scene_of(meshes, instances);
@@ -244,6 +248,7 @@ fn rays_through_shared_vertices_and_edges_never_leak() {
         mesh: 0,
         transform,
         color: None,
+        reflectance: 0.0,
     }];
     let scene = scene_of(vec![sphere], instances);
     let accel = Accel::build(&scene, BvhQuality::Fast.settings());
@@ -284,6 +289,7 @@ fn camera_inside_closed_mesh_covers_every_pixel() {
             mesh: 0,
             transform,
             color: None,
+            reflectance: 0.0,
         }],
     );
     let accel = Accel::build(&scene, BvhQuality::Fast.settings());
@@ -493,6 +499,7 @@ fn negative_zero_direction_components_do_not_cull() {
             mesh: 0,
             transform: flipped,
             color: None,
+            reflectance: 0.0,
         }],
     );
     let accel = Accel::build(&scene, BvhQuality::Fast.settings());
@@ -561,6 +568,7 @@ fn identically_placed_instances_build_a_valid_tlas() {
                 ..Default::default()
             },
             color: None,
+            reflectance: 0.0,
         })
         .collect();
     let scene = scene_of(vec![cube], instances);
@@ -569,4 +577,38 @@ fn identically_placed_instances_build_a_valid_tlas() {
     for ray in &rays {
         assert_eq!(accel.intersect(ray), accel.intersect_brute_force(ray));
     }
+}
+
+/// Any-hit agrees with closest-hit: a ray is occluded up to `t_max` exactly when its closest hit
+/// (brute force, no BVH) lies within it — for limits before, at and after that hit.
+#[test]
+fn occlusion_agrees_with_the_closest_hit() {
+    let mut rng = rng();
+    let scene = many_instances(30, &mut rng);
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
+    let (mut occluded, mut clear) = (0, 0);
+    for ray in random_rays(&scene, 3000, &mut rng) {
+        let closest = accel.intersect_brute_force(&ray);
+        let limits = match closest {
+            Some(hit) => vec![hit.t * 0.5, hit.t, hit.t * 2.0],
+            None => vec![1.0, f32::INFINITY],
+        };
+        for t_max in limits {
+            let expected = closest.is_some_and(|h| h.t <= t_max);
+            assert_eq!(
+                accel.occluded(&ray, t_max),
+                expected,
+                "{ray:?} up to {t_max}"
+            );
+            if expected {
+                occluded += 1;
+            } else {
+                clear += 1;
+            }
+        }
+    }
+    assert!(
+        occluded > 500 && clear > 500,
+        "{occluded} occluded, {clear} clear"
+    );
 }

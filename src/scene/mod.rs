@@ -30,13 +30,14 @@ mod plain_obj;
 mod spec;
 
 use crate::camera::Camera;
+use crate::lighting::Lighting;
 use crate::transform::InstanceTransform;
 pub use animation::{Animation, Key, Track};
 use glam::{DVec3, Vec3};
 use std::f64::consts::FRAC_PI_2;
 use std::path::{Path, PathBuf};
 
-pub use spec::{check_image_size, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE};
+pub use spec::{check_image_size, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_SAMPLES_PER_PIXEL};
 
 /// Coordinates (after instancing) are limited to this magnitude so that the `f32` traversal and the
 /// products in the watertight test stay finite.
@@ -129,6 +130,8 @@ pub struct Instance {
     pub transform: InstanceTransform,
     /// Colour override (linear RGB) for all of the mesh's triangles.
     pub color: Option<Vec3>,
+    /// Mirror reflectance in [0, 1]: the share of its colour that is the reflection (`N d N`).
+    pub reflectance: f32,
 }
 
 /// A loaded, validated scene.
@@ -143,6 +146,8 @@ pub struct Scene {
     pub instances: Vec<Instance>,
     /// Key-frame tracks of the camera and instances; [`Scene::set_frame`] poses them.
     pub animation: Animation,
+    /// Lights, environment and samples per pixel.
+    pub lighting: Lighting,
     /// Recoverable problems, each reported once (renormalised quaternions, degenerate triangles).
     pub warnings: Vec<String>,
 }
@@ -198,6 +203,7 @@ impl Scene {
             mesh: 0,
             transform: InstanceTransform::default(),
             color: None,
+            reflectance: 0.0,
         }];
         let meshes = vec![mesh];
         let bounds = world_bounds(&meshes, &instances);
@@ -208,6 +214,7 @@ impl Scene {
             meshes,
             instances,
             animation: Animation::default(),
+            lighting: Lighting::default(),
             warnings,
         })
     }

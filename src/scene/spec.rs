@@ -5,6 +5,7 @@ use super::{
     Track, MAX_COORDINATE,
 };
 use crate::camera::{look_at_orientation, Camera, LookAtError};
+use crate::lighting::{Environment, Light, Lighting};
 use crate::quat::Quaternion;
 use crate::transform::InstanceTransform;
 use glam::{DVec3, Vec3};
@@ -45,7 +46,40 @@ struct SceneSpec {
     mesh: Vec<MeshSpec>,
     #[serde(default)]
     instance: Vec<InstanceSpec>,
+    #[serde(default)]
+    light: Vec<LightSpec>,
+    environment: Option<EnvironmentSpec>,
+    render: Option<RenderSpec>,
 }
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LightSpec {
+    #[serde(rename = "type")]
+    kind: String,
+    direction: Option<Vec3Spec>,
+    position: Option<Vec3Spec>,
+    radius: Option<Number>,
+    color: Option<Vec3Spec>,
+    intensity: Option<Number>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EnvironmentSpec {
+    color: Option<Vec3Spec>,
+    top: Option<Vec3Spec>,
+    bottom: Option<Vec3Spec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RenderSpec {
+    spp: u32,
+}
+
+/// The most samples per pixel a scene or `--spp` may ask for.
+pub const MAX_SAMPLES_PER_PIXEL: u32 = 4096;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -117,6 +151,7 @@ struct InstanceSpec {
     angle_deg: Option<Number>,
     scale: Option<ScaleSpec>,
     color: Option<Vec3Spec>,
+    reflectance: Option<Number>,
     keyframes: Option<Vec<InstanceKeySpec>>,
 }
 
@@ -372,6 +407,7 @@ pub(super) fn parse(text: &str, file: &Path, base: &Path) -> Result<Scene, Scene
             (framing_camera(bounds, width, height), Some(bounds), None)
         }
     };
+    let lighting = lighting(&mut cx, spec.light, spec.environment, spec.render)?;
     let mut scene = Scene {
         camera,
         framed_bounds,
@@ -381,6 +417,7 @@ pub(super) fn parse(text: &str, file: &Path, base: &Path) -> Result<Scene, Scene
             camera: camera_track,
             instances: instance_tracks,
         },
+        lighting,
         warnings: cx.warnings,
     };
     // An animated scene starts at frame 0 (a key-less object keeps its static pose).
@@ -513,6 +550,115 @@ fn camera(
         .transpose()?;
     let camera = Camera::new(position, orientation, fov_y, theta, width, height);
     Ok((camera, track))
+}
+
+/// `[[light]]`, `[environment]` and `[render]`.
+fn lighting(
+    cx: &mut Context,
+    lights: Vec<LightSpec>,
+    environment: Option<EnvironmentSpec>,
+    render: Option<RenderSpec>,
+) -> Result<Lighting, SceneError> {
+    let lights = lights
+        .into_iter()
+        .enumerate()
+        .map(|(i, spec)| light(cx, i, spec))
+        .collect::<Result<Vec<Light>, SceneError>>()?;
+    let environment = environment
+        .map(|e| {
+            let color = |name: &str, value| cx.color(&format!("environment.{name}"), value);
+            let uniform = color("color", e.color)?;
+            let (top, bottom) = (color("top", e.top)?, color("bottom", e.bottom)?);
+            match (uniform, top, bottom) {
+                (Some(c), None, None) => Ok(Environment { top: c, bottom: c }),
+                (None, Some(top), Some(bottom)) => Ok(Environment { top, bottom }),
+                _ => Err(cx.error(
+                    "environment",
+                    "give either `color`, or both `top` and `bottom`",
+                )),
+            }
+        })
+        .transpose()?;
+    let samples_per_pixel = render.map_or(1, |r| r.spp);
+    if !(1..=MAX_SAMPLES_PER_PIXEL).contains(&samples_per_pixel) {
+        return Err(cx.error(
+            "render.spp",
+            format!("must be between 1 and {MAX_SAMPLES_PER_PIXEL}, got {samples_per_pixel}"),
+        ));
+    }
+    Ok(Lighting {
+        lights,
+        environment,
+        samples_per_pixel,
+    })
+}
+
+fn light(cx: &mut Context, i: usize, spec: LightSpec) -> Result<Light, SceneError> {
+    let field = |name: &str| format!("light[{i}].{name}");
+    let color = cx.color(&field("color"), spec.color)?.unwrap_or(Vec3::ONE);
+    let intensity = match spec.intensity {
+        Some(x) => cx.finite(&field("intensity"), x)?,
+        None => 1.0,
+    };
+    if intensity < 0.0 {
+        return Err(cx.error(&field("intensity"), "must not be negative"));
+    }
+    let power = color * intensity as f32;
+    let position = |cx: &Context| match spec.position {
+        Some(p) => cx.vector(&field("position"), p),
+        None => Err(cx.error(&field("position"), "this light needs a position")),
+    };
+    let unused = |cx: &Context, name: &str, given: bool| {
+        if given {
+            Err(cx.error(&field(name), format!("a {} light has no {name}", spec.kind)))
+        } else {
+            Ok(())
+        }
+    };
+    match spec.kind.as_str() {
+        "directional" => {
+            unused(cx, "position", spec.position.is_some())?;
+            unused(cx, "radius", spec.radius.is_some())?;
+            let direction = match spec.direction {
+                Some(d) => cx.vector(&field("direction"), d)?,
+                None => return Err(cx.error(&field("direction"), "a directional light needs one")),
+            };
+            let Some(direction) = direction.try_normalize() else {
+                return Err(cx.error(&field("direction"), "must not be the zero vector"));
+            };
+            Ok(Light::Directional {
+                direction,
+                radiance: power,
+            })
+        }
+        "point" => {
+            unused(cx, "direction", spec.direction.is_some())?;
+            unused(cx, "radius", spec.radius.is_some())?;
+            Ok(Light::Point {
+                position: position(cx)?,
+                intensity: power,
+            })
+        }
+        "sphere" => {
+            unused(cx, "direction", spec.direction.is_some())?;
+            let radius = match spec.radius {
+                Some(r) => cx.finite(&field("radius"), r)?,
+                None => return Err(cx.error(&field("radius"), "a sphere light needs a radius")),
+            };
+            if !(radius > 0.0) {
+                return Err(cx.error(&field("radius"), format!("must be positive, got {radius}")));
+            }
+            Ok(Light::Sphere {
+                position: position(cx)?,
+                radius,
+                intensity: power,
+            })
+        }
+        other => Err(cx.error(
+            &field("type"),
+            format!("unknown light type '{other}' (use \"directional\", \"point\" or \"sphere\")"),
+        )),
+    }
 }
 
 fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>, SceneError> {
@@ -727,10 +873,21 @@ fn instance(
             ));
         }
     }
+    let reflectance = match spec.reflectance {
+        Some(r) => cx.finite(&field("reflectance"), r)?,
+        None => 0.0,
+    };
+    if !(0.0..=1.0).contains(&reflectance) {
+        return Err(cx.error(
+            &field("reflectance"),
+            format!("must be between 0 and 1, got {reflectance}"),
+        ));
+    }
     let placed = Instance {
         mesh,
         transform,
         color,
+        reflectance: reflectance as f32,
     };
     Ok((placed, track))
 }

@@ -1,0 +1,286 @@
+//! Lights, the environment and anti-aliasing: direct light with any-hit shadow rays, mirror bounces
+//! by the reflection sandwich `N d N` (MATH.md, Theorem 2), and stratified pixel samples that are
+//! the same at any thread count.
+
+use crate::accel::{splitmix64, Accel, Hit, WorldRay};
+use crate::quat::Quaternion;
+use crate::render::Shader;
+use crate::scene::Scene;
+use glam::{DVec3, Vec3};
+
+/// A light source of the scene file's `[[light]]`.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Light {
+    /// Parallel light travelling along the unit `direction`; a surface facing it receives
+    /// `radiance · cos`.
+    Directional { direction: DVec3, radiance: Vec3 },
+    /// A point of `intensity`, received as `intensity · cos / r²`.
+    Point { position: DVec3, intensity: Vec3 },
+    /// A sphere of `radius` about `position` of total `intensity` (as a point light's), sampled
+    /// at a point of its surface per pixel sample: its shadows are soft.
+    Sphere {
+        position: DVec3,
+        radius: f64,
+        intensity: Vec3,
+    },
+}
+
+/// The light arriving from every direction that hits nothing: `bottom` straight down, `top`
+/// straight up, blended linearly in the direction's height.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Environment {
+    pub top: Vec3,
+    pub bottom: Vec3,
+}
+
+impl Environment {
+    fn along(&self, direction: DVec3) -> Vec3 {
+        let up = (direction.normalize_or_zero().y as f32 + 1.0) / 2.0;
+        self.bottom.lerp(self.top, up)
+    }
+}
+
+/// A scene's lighting (`[[light]]`, `[environment]`) and its pixel samples (`[render] spp`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Lighting {
+    pub lights: Vec<Light>,
+    pub environment: Option<Environment>,
+    /// Camera rays per pixel for the colour channels (the depth, normal and ids always come from
+    /// the pixel-centre ray).
+    pub samples_per_pixel: u32,
+}
+
+impl Default for Lighting {
+    fn default() -> Self {
+        Self {
+            lights: Vec::new(),
+            environment: None,
+            samples_per_pixel: 1,
+        }
+    }
+}
+
+impl Lighting {
+    /// Whether the scene is lit by its own lights or environment (else: the headlight).
+    pub fn is_lit(&self) -> bool {
+        !self.lights.is_empty() || self.environment.is_some()
+    }
+}
+
+/// Mirror bounces followed at most.
+pub const MAX_BOUNCES: u32 = 4;
+
+/// Secondary rays start this far (relative to the hit point's magnitude) off the surface.
+const SURFACE_OFFSET: f64 = 1e-6;
+
+/// Sample `s` of `n` of pixel `(i, j)`: stratified over a ⌈√n⌉ × ⌈√n⌉ grid, jittered in its cell
+/// by a hash of the pixel and the sample (never by a thread's state); one sample is the centre.
+pub fn pixel_sample(i: u32, j: u32, s: u32, n: u32) -> (f64, f64) {
+    if n == 1 {
+        return (f64::from(i) + 0.5, f64::from(j) + 0.5);
+    }
+    let side = (f64::from(n).sqrt().ceil()) as u32;
+    let (u, v) = random_pair(i, j, s, 0);
+    let (cx, cy) = (f64::from(s % side), f64::from(s / side % side));
+    (
+        f64::from(i) + (cx + u) / f64::from(side),
+        f64::from(j) + (cy + v) / f64::from(side),
+    )
+}
+
+/// Two uniform numbers in [0, 1) for pixel `(i, j)`, sample `s`, purpose `stream`.
+fn random_pair(i: u32, j: u32, s: u32, stream: u32) -> (f64, f64) {
+    let key = (u64::from(i) << 40) ^ (u64::from(j) << 16) ^ (u64::from(s) << 4) ^ u64::from(stream);
+    let bits = splitmix64(key);
+    let unit = |b: u64| (b >> 11) as f64 / (1u64 << 53) as f64;
+    (unit(bits), unit(splitmix64(bits)))
+}
+
+/// A uniform point of the unit sphere from two uniform numbers.
+fn sphere_point((u, v): (f64, f64)) -> DVec3 {
+    let z = 2.0 * u - 1.0;
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    let phi = std::f64::consts::TAU * v;
+    DVec3::new(r * phi.cos(), r * phi.sin(), z)
+}
+
+/// Traces colour for the ray tracer: direct light with shadows, environment, mirror bounces.
+pub struct Tracer<'a> {
+    scene: &'a Scene,
+    accel: &'a Accel,
+    shader: &'a Shader<'a>,
+}
+
+impl<'a> Tracer<'a> {
+    pub fn new(scene: &'a Scene, accel: &'a Accel, shader: &'a Shader<'a>) -> Self {
+        Self {
+            scene,
+            accel,
+            shader,
+        }
+    }
+
+    /// The colour of pixel `(i, j)`: the mean over its samples; sample 0 of a one-sample pixel is
+    /// the centre ray, whose hit `centre_hit` the caller has already traced.
+    pub fn pixel_color(&self, i: u32, j: u32, centre_hit: Option<Hit>) -> Vec3 {
+        let camera = &self.scene.camera;
+        let n = self.scene.lighting.samples_per_pixel;
+        let total: Vec3 = (0..n)
+            .map(|s| {
+                let (x, y) = pixel_sample(i, j, s, n);
+                let ray = WorldRay {
+                    origin: camera.position,
+                    direction: camera.ray_direction(x, y),
+                };
+                let hit = if n == 1 {
+                    centre_hit
+                } else {
+                    self.accel.intersect(&ray)
+                };
+                self.color(&ray, hit, 0, (i, j, s))
+            })
+            .sum();
+        total / n as f32
+    }
+
+    /// The colour seen along `ray`, which hits `hit`, after `bounces` mirror bounces.
+    fn color(
+        &self,
+        ray: &WorldRay,
+        hit: Option<Hit>,
+        bounces: u32,
+        sample: (u32, u32, u32),
+    ) -> Vec3 {
+        let lighting = &self.scene.lighting;
+        let Some(hit) = hit else {
+            return lighting
+                .environment
+                .map_or(Vec3::ZERO, |e| e.along(ray.direction));
+        };
+        if !lighting.is_lit() {
+            let sample = self.shader.shade(
+                hit.instance,
+                hit.primitive,
+                hit.normal,
+                ray.direction,
+                hit.mass,
+            );
+            return Vec3::from(sample.rgb);
+        }
+        let point = ray.origin + hit.mass * ray.direction;
+        let normal = self.shader.world_normal(hit.instance, hit.normal);
+        // Two-sided: the side facing the ray.
+        let normal = if normal.dot(ray.direction) > 0.0 {
+            -normal
+        } else {
+            normal
+        };
+        let instance = &self.scene.instances[hit.instance as usize];
+        let base = self.shader.base_color(hit.instance, hit.primitive);
+        let origin = point + normal * (SURFACE_OFFSET * (1.0 + point.abs().max_element()));
+        let ambient = lighting.environment.map_or(Vec3::ZERO, |e| e.along(normal));
+        let direct: Vec3 = lighting
+            .lights
+            .iter()
+            .enumerate()
+            .map(|(k, light)| self.direct(light, origin, normal, (sample, k as u32)))
+            .sum();
+        let local = base * (direct + ambient);
+        let reflectance = instance.reflectance;
+        if reflectance <= 0.0 || bounces >= MAX_BOUNCES {
+            return local;
+        }
+        // Theorem 2: N d N is d mirrored in the plane ⊥ N, the bounce direction.
+        let bounce = WorldRay {
+            origin,
+            direction: Quaternion::reflect(normal, ray.direction),
+        };
+        let reflected = self.color(&bounce, self.accel.intersect(&bounce), bounces + 1, sample);
+        local * (1.0 - reflectance) + reflected * reflectance
+    }
+
+    /// Light `light` arriving at `origin` (just off a surface with unit `normal`), shadowed by
+    /// any hit between.
+    fn direct(
+        &self,
+        light: &Light,
+        origin: DVec3,
+        normal: DVec3,
+        ((i, j, s), k): ((u32, u32, u32), u32),
+    ) -> Vec3 {
+        let (to_light, t_max, received) = match *light {
+            Light::Directional {
+                direction,
+                radiance,
+            } => (-direction, f32::INFINITY, radiance),
+            Light::Point {
+                position,
+                intensity,
+            } => {
+                let v = position - origin;
+                (v, 1.0, intensity / v.length_squared() as f32)
+            }
+            Light::Sphere {
+                position,
+                radius,
+                intensity,
+            } => {
+                let on_surface = position + radius * sphere_point(random_pair(i, j, s, 1 + k));
+                let v = on_surface - origin;
+                (v, 1.0, intensity / v.length_squared() as f32)
+            }
+        };
+        let cosine = normal.dot(to_light.normalize_or_zero());
+        if cosine <= 0.0 {
+            return Vec3::ZERO;
+        }
+        let shadow = WorldRay {
+            origin,
+            direction: to_light,
+        };
+        if self.accel.occluded(&shadow, t_max * (1.0 - 1e-4)) {
+            return Vec3::ZERO;
+        }
+        received * cosine as f32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_are_stratified_inside_the_pixel_and_reproducible() {
+        assert_eq!(pixel_sample(3, 4, 0, 1), (3.5, 4.5));
+        let n = 16;
+        let mut cells = vec![false; 16];
+        for s in 0..n {
+            let (x, y) = pixel_sample(7, 2, s, n);
+            assert!((7.0..8.0).contains(&x) && (2.0..3.0).contains(&y));
+            let cell = ((y - 2.0) * 4.0) as usize * 4 + ((x - 7.0) * 4.0) as usize;
+            assert!(!cells[cell], "two samples in cell {cell}");
+            cells[cell] = true;
+            assert_eq!(pixel_sample(7, 2, s, n), (x, y));
+        }
+        assert_ne!(pixel_sample(7, 2, 1, n), pixel_sample(8, 2, 1, n));
+    }
+
+    #[test]
+    fn sphere_points_are_unit() {
+        for s in 0..100 {
+            let p = sphere_point(random_pair(1, 2, s, 3));
+            assert!((p.length() - 1.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn the_environment_blends_from_bottom_to_top() {
+        let e = Environment {
+            top: Vec3::ONE,
+            bottom: Vec3::ZERO,
+        };
+        assert_eq!(e.along(DVec3::Y), Vec3::ONE);
+        assert_eq!(e.along(-DVec3::Y * 3.0), Vec3::ZERO);
+        assert_eq!(e.along(DVec3::X), Vec3::splat(0.5));
+    }
+}

@@ -1,0 +1,132 @@
+//! Lights, shadows, mirrors and pixel samples through the CLI, against values computed here.
+
+mod common;
+use common::*;
+use glam::DVec3;
+use quatrace::scene::Scene;
+use std::fs;
+use std::path::Path;
+
+/// Renders `toml` (written to `dir/s.toml`) with `extra` flags into `dir/NAME` and reads it back.
+fn render(dir: &Path, toml: &str, name: &str, extra: &[&str]) -> Exr {
+    fs::write(dir.join("s.toml"), toml).unwrap();
+    let mut args = vec!["render", "s.toml", "-o", name, "-q"];
+    args.extend_from_slice(extra);
+    quatrace_ok(dir, &args);
+    read_exr(&dir.join(name))
+}
+
+/// The pixel whose centre ray sees the world point `p`, from the scene file's own camera.
+fn pixel_of(dir: &Path, p: DVec3) -> usize {
+    let scene = Scene::load(&dir.join("s.toml")).unwrap();
+    let camera = &scene.camera;
+    let (x, y) = camera.raster_from_mass_point(camera.project(p)).unwrap();
+    y as usize * camera.width as usize + x as usize
+}
+
+/// A grey ground seen from straight above, a box standing on it, and a directional light at 45°
+/// in the xy plane: no environment, so a shadowed ground pixel is exactly black and a lit one is
+/// base × radiance × cos 45°.
+const SHADOW_SCENE: &str =
+    "[camera]\nposition = [0, 12, 0]\nlook_at = [0, 0, 0]\nup = [0, 0, -1]\n\
+    [image]\nwidth = 160\nheight = 120\n\
+    [[mesh]]\nname = \"ground\"\nbuiltin = \"plane\"\ncolor = [0.5, 0.5, 0.5]\n\
+    [[mesh]]\nname = \"box\"\nbuiltin = \"cube\"\n\
+    [[instance]]\nmesh = \"ground\"\nscale = [6, 1, 6]\n\
+    [[instance]]\nmesh = \"box\"\ntranslation = [0, 1.5, 0]\nscale = 0.5\n\
+    [[light]]\ntype = \"directional\"\ndirection = [1, -1, 0]\nintensity = 2.0\n";
+
+#[test]
+fn a_directional_light_shades_by_cosine_and_casts_an_exact_shadow() {
+    let dir = tempfile::tempdir().unwrap();
+    let exr = render(dir.path(), SHADOW_SCENE, "o.exr", &[]);
+    let (r, a) = (exr.channel("R"), exr.channel("A"));
+    // The box spans x, z in [-0.5, 0.5] at heights 1..2: its shadow falls on x in [1, 2.5].
+    let shadowed = pixel_of(dir.path(), DVec3::new(1.6, 0.0, 0.0));
+    let lit = pixel_of(dir.path(), DVec3::new(-2.0, 0.0, 1.0));
+    assert_eq!((a[shadowed], a[lit]), (1.0, 1.0));
+    assert_eq!(r[shadowed], 0.0, "in the shadow");
+    let expected = 0.5 * 2.0 * std::f64::consts::FRAC_1_SQRT_2;
+    assert!(
+        (f64::from(r[lit]) - expected).abs() < 1e-6,
+        "{} vs {expected}",
+        r[lit]
+    );
+}
+
+/// A perfect mirror (reflectance 1) under an environment only: every pixel that sees the mirror
+/// shows the environment in the direction `N d N`, the reflection sandwich of its ray.
+#[test]
+fn a_perfect_mirror_shows_the_environment_along_the_reflected_ray() {
+    let dir = tempfile::tempdir().unwrap();
+    let toml =
+        "[camera]\nposition = [0, 3, 6]\nlook_at = [0, 0, 0]\n[image]\nwidth = 120\nheight = 80\n\
+        [[mesh]]\nname = \"floor\"\nbuiltin = \"plane\"\n\
+        [[instance]]\nmesh = \"floor\"\nscale = [50, 1, 50]\nreflectance = 1.0\n\
+        [environment]\ntop = [0, 0, 1]\nbottom = [1, 0, 0]\n";
+    let exr = render(dir.path(), toml, "o.exr", &[]);
+    let scene = Scene::load(&dir.path().join("s.toml")).unwrap();
+    let camera = &scene.camera;
+    let (mut checked, b, a) = (0, exr.channel("B"), exr.channel("A"));
+    for j in 0..camera.height {
+        for i in 0..camera.width {
+            let k = (j * camera.width + i) as usize;
+            let d = camera.pixel_ray_direction(i, j).normalize();
+            let reflected = d - 2.0 * d.dot(DVec3::Y) * DVec3::Y;
+            let expected = if a[k] == 1.0 {
+                (reflected.y + 1.0) / 2.0
+            } else {
+                (d.y + 1.0) / 2.0
+            };
+            assert!(
+                (f64::from(b[k]) - expected).abs() < 1e-6,
+                "({i}, {j}): {} vs {expected}",
+                b[k]
+            );
+            checked += usize::from(a[k] == 1.0);
+        }
+    }
+    assert!(checked > 2000, "{checked} mirror pixels");
+}
+
+/// More samples change the colour only: Z, the normal and the ids are the pixel-centre ray's.
+/// And the samples are the same at any thread count.
+#[test]
+fn samples_per_pixel_change_colour_only_and_do_not_depend_on_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let lit = fs::read_to_string(scenes_dir().join("lit.toml")).unwrap();
+    let size = ["--width", "96", "--height", "54"];
+    let one = render(
+        dir.path(),
+        &lit,
+        "one.exr",
+        &[&size[..], &["--spp", "1"]].concat(),
+    );
+    let many = render(
+        dir.path(),
+        &lit,
+        "many.exr",
+        &[&size[..], &["--spp", "9", "--threads", "1"]].concat(),
+    );
+    for channel in ["Z", "A", "N.X", "N.Y", "N.Z"] {
+        assert_eq!(one.channel(channel), many.channel(channel), "{channel}");
+    }
+    for id in ["id.instance", "id.primitive"] {
+        assert_eq!(one.id(id), many.id(id), "{id}");
+    }
+    assert_ne!(
+        one.channel("R"),
+        many.channel("R"),
+        "anti-aliasing and soft shadows"
+    );
+    render(
+        dir.path(),
+        &lit,
+        "seven.exr",
+        &[&size[..], &["--spp", "9", "--threads", "7"]].concat(),
+    );
+    assert_eq!(
+        fs::read(dir.path().join("many.exr")).unwrap(),
+        fs::read(dir.path().join("seven.exr")).unwrap()
+    );
+}
