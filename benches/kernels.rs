@@ -74,6 +74,7 @@ fn kernels(c: &mut Criterion) {
         triangles,
         color: glam::Vec3::ONE,
         triangle_colors: Vec::new(),
+        surface: Default::default(),
     };
     let mut group = c.benchmark_group("blas_build_80k");
     group.sample_size(10);

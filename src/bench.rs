@@ -58,6 +58,7 @@ fn bumpy_sphere(triangles: usize) -> Mesh {
         triangles,
         color: Vec3::splat(0.8),
         triangle_colors: Vec::new(),
+        surface: Default::default(),
     }
 }
 

@@ -5,7 +5,7 @@
 use crate::accel::{splitmix64, Accel, Hit, WorldRay};
 use crate::quat::Quaternion;
 use crate::render::Shader;
-use crate::scene::Scene;
+use crate::scene::{Material, Scene};
 use glam::{DVec3, Vec3};
 
 /// A light source of the scene file's `[[light]]`.
@@ -143,7 +143,8 @@ impl<'a> Tracer<'a> {
         total / n as f32
     }
 
-    /// The colour seen along `ray`, which hits `hit`, after `bounces` mirror bounces.
+    /// The colour seen along `ray`, which hits `hit`, after `bounces` bounces (mirror or
+    /// see-through).
     fn color(
         &self,
         ray: &WorldRay,
@@ -158,56 +159,121 @@ impl<'a> Tracer<'a> {
                 .map_or(Vec3::ZERO, |e| e.along(ray.direction));
         };
         if !lighting.is_lit() {
-            let sample = self.shader.shade(
+            let shaded = self.shader.shade(
                 hit.instance,
                 hit.primitive,
                 hit.normal,
                 ray.direction,
                 hit.mass,
             );
-            return Vec3::from(sample.rgb);
+            return Vec3::from(shaded.rgb);
         }
-        let point = ray.origin + hit.mass * ray.direction;
-        let normal = self.shader.world_normal(hit.instance, hit.normal);
-        // Two-sided: the side facing the ray.
-        let normal = if normal.dot(ray.direction) > 0.0 {
-            -normal
-        } else {
-            normal
-        };
-        let instance = &self.scene.instances[hit.instance as usize];
-        let base = self.shader.base_color(hit.instance, hit.primitive);
-        let origin = point + normal * (SURFACE_OFFSET * (1.0 + point.abs().max_element()));
-        let ambient = lighting.environment.map_or(Vec3::ZERO, |e| e.along(normal));
-        let direct: Vec3 = lighting
-            .lights
-            .iter()
-            .enumerate()
-            .map(|(k, light)| self.direct(light, origin, normal, (sample, k as u32)))
-            .sum();
-        let local = base * (direct + ambient);
-        let reflectance = instance.reflectance;
-        if reflectance <= 0.0 || bounces >= MAX_BOUNCES {
+        let surface = self.surface_at(ray, &hit);
+        let view = -ray.direction.normalize();
+        let mut local = surface.emission
+            + surface.base
+                * lighting
+                    .environment
+                    .map_or(Vec3::ZERO, |e| e.along(surface.normal));
+        for (k, light) in lighting.lights.iter().enumerate() {
+            let Some((received, to_light)) =
+                self.direct(light, surface.origin, surface.normal, (sample, k as u32))
+            else {
+                continue;
+            };
+            let cosine = surface.normal.dot(to_light) as f32;
+            local += surface.base * received * cosine;
+            if let Some(m) = surface.material.filter(|m| m.specular != Vec3::ZERO) {
+                // Blinn–Phong: the half vector between the light and the eye.
+                let half = (to_light + view).normalize_or_zero();
+                let highlight = surface
+                    .normal
+                    .dot(half)
+                    .max(0.0)
+                    .powf(f64::from(m.shininess)) as f32;
+                local += m.specular * received * highlight;
+            }
+        }
+        if bounces >= MAX_BOUNCES {
             return local;
         }
-        // Theorem 2: N d N is d mirrored in the plane ⊥ N, the bounce direction.
-        let bounce = WorldRay {
-            origin,
-            direction: Quaternion::reflect(normal, ray.direction),
-        };
-        let reflected = self.color(&bounce, self.accel.intersect(&bounce), bounces + 1, sample);
-        local * (1.0 - reflectance) + reflected * reflectance
+        if surface.reflectance > 0.0 {
+            // Theorem 2: N d N is d mirrored in the plane ⊥ N, the bounce direction.
+            let bounce = WorldRay {
+                origin: surface.origin,
+                direction: Quaternion::reflect(surface.normal, ray.direction),
+            };
+            let reflected = self.color(&bounce, self.accel.intersect(&bounce), bounces + 1, sample);
+            local = local * (1.0 - surface.reflectance) + reflected * surface.reflectance;
+        }
+        if surface.opacity < 1.0 {
+            let through = WorldRay {
+                origin: surface.behind,
+                direction: ray.direction,
+            };
+            let behind = self.color(
+                &through,
+                self.accel.intersect(&through),
+                bounces + 1,
+                sample,
+            );
+            local = local * surface.opacity + behind * (1.0 - surface.opacity);
+        }
+        local
     }
 
-    /// Light `light` arriving at `origin` (just off a surface with unit `normal`), shadowed by
-    /// any hit between.
+    /// What the ray sees at its hit: the shading point just off the surface on both sides, the
+    /// unit shading normal facing the ray (the OBJ's interpolated vertex normal if it has them,
+    /// else the face's), and the material's values there.
+    fn surface_at(&self, ray: &WorldRay, hit: &Hit) -> SurfacePoint<'a> {
+        let point = ray.origin + hit.mass * ray.direction;
+        let geometric = self.shader.world_normal(hit.instance, hit.normal);
+        let facing = if geometric.dot(ray.direction) > 0.0 {
+            -geometric
+        } else {
+            geometric
+        };
+        let instance = &self.scene.instances[hit.instance as usize];
+        let surface = &self.scene.meshes[instance.mesh].surface;
+        let t = hit.primitive as usize;
+        let normal = surface
+            .normal_at(t, hit.barycentrics)
+            .map(|n| self.shader.world_normal(hit.instance, n.as_dvec3()))
+            .filter(|n| *n != DVec3::ZERO)
+            .map_or(facing, |n| if n.dot(facing) < 0.0 { -n } else { n });
+        let material = surface.material(t);
+        let uv = surface.uv_at(t, hit.barycentrics);
+        let base = instance.color.unwrap_or_else(|| {
+            material.map_or_else(
+                || self.shader.base_color(hit.instance, hit.primitive),
+                |m| m.diffuse_at(uv),
+            )
+        });
+        let offset = facing * (SURFACE_OFFSET * (1.0 + point.abs().max_element()));
+        SurfacePoint {
+            origin: point + offset,
+            behind: point - offset,
+            normal,
+            base,
+            emission: material.map_or(Vec3::ZERO, |m| m.emission),
+            opacity: material.map_or(1.0, |m| m.opacity),
+            reflectance: instance
+                .reflectance
+                .max(material.map_or(0.0, Material::mirror_reflectance)),
+            material,
+        }
+    }
+
+    /// Light `light` arriving at `origin` (just off a surface with unit `normal`): the light
+    /// received by a surface facing it and the unit direction towards it, or `None` if it is
+    /// behind the surface or a shadow ray (any-hit) finds something in between.
     fn direct(
         &self,
         light: &Light,
         origin: DVec3,
         normal: DVec3,
         ((i, j, s), k): ((u32, u32, u32), u32),
-    ) -> Vec3 {
+    ) -> Option<(Vec3, DVec3)> {
         let (to_light, t_max, received) = match *light {
             Light::Directional {
                 direction,
@@ -230,19 +296,30 @@ impl<'a> Tracer<'a> {
                 (v, 1.0, intensity / v.length_squared() as f32)
             }
         };
-        let cosine = normal.dot(to_light.normalize_or_zero());
-        if cosine <= 0.0 {
-            return Vec3::ZERO;
+        let unit = to_light.normalize_or_zero();
+        if normal.dot(unit) <= 0.0 {
+            return None;
         }
         let shadow = WorldRay {
             origin,
             direction: to_light,
         };
-        if self.accel.occluded(&shadow, t_max * (1.0 - 1e-4)) {
-            return Vec3::ZERO;
-        }
-        received * cosine as f32
+        (!self.accel.occluded(&shadow, t_max * (1.0 - 1e-4))).then_some((received, unit))
     }
+}
+
+/// A shaded point: see [`Tracer::surface_at`].
+struct SurfacePoint<'a> {
+    /// Just off the surface on the ray's side, where secondary rays start …
+    origin: DVec3,
+    /// … and just behind it, where a see-through ray goes on.
+    behind: DVec3,
+    normal: DVec3,
+    base: Vec3,
+    emission: Vec3,
+    opacity: f32,
+    reflectance: f32,
+    material: Option<&'a Material>,
 }
 
 #[cfg(test)]

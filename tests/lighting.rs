@@ -130,3 +130,78 @@ fn samples_per_pixel_change_colour_only_and_do_not_depend_on_threads() {
         fs::read(dir.path().join("seven.exr")).unwrap()
     );
 }
+
+/// The textured floor of `scenes/meshes/floor.obj` (map_Kd tiles checker.png four times each
+/// way) seen from straight above under a uniform white sky and no light: each pixel well inside a
+/// checker square shows that square's texel colour exactly (sRGB decoded to linear).
+#[test]
+fn a_texture_is_mapped_through_the_obj_uvs() {
+    let dir = tempfile::tempdir().unwrap();
+    let floor = scenes_dir().join("meshes/floor.obj");
+    let toml = format!(
+        "[camera]\nposition = [0, 10, 0]\nlook_at = [0, 0, 0]\nup = [0, 0, -1]\n\
+         [image]\nwidth = 200\nheight = 150\n[environment]\ncolor = [1, 1, 1]\n\
+         [[mesh]]\nname = \"floor\"\npath = \"{}\"\n[[instance]]\nmesh = \"floor\"\nscale = [3, 1, 3]\n",
+        floor.display()
+    );
+    let exr = render(dir.path(), &toml, "o.exr", &[]);
+    let scene = Scene::load(&dir.path().join("s.toml")).unwrap();
+    let camera = &scene.camera;
+    let linear = |c: f64| {
+        let c = c / 255.0;
+        if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let (r, a) = (exr.channel("R"), exr.channel("A"));
+    let mut checked = [0, 0];
+    for j in 0..camera.height {
+        for i in 0..camera.width {
+            let k = (j * camera.width + i) as usize;
+            if a[k] != 1.0 {
+                continue;
+            }
+            let d = camera.pixel_ray_direction(i, j);
+            let p = camera.position + d * (-camera.position.y / d.y);
+            // floor.obj: x, z in [-1, 1] → u = 2(x + 1), v = 2(1 − z); here scaled by 3.
+            let (u, v) = (2.0 * (p.x / 3.0 + 1.0), 2.0 * (1.0 - p.z / 3.0));
+            let (tx, ty) = ((u.rem_euclid(1.0)) * 64.0, (1.0 - v).rem_euclid(1.0) * 64.0);
+            let inside = |t: f64| (t % 8.0) > 1.5 && (t % 8.0) < 6.5;
+            if !(inside(tx) && inside(ty)) {
+                continue;
+            }
+            let cream = ((tx / 8.0) as usize + (ty / 8.0) as usize) % 2 == 0;
+            let expected = linear(if cream { 230.0 } else { 40.0 });
+            assert!(
+                (f64::from(r[k]) - expected).abs() < 1e-5,
+                "({i}, {j}): {} vs {expected}",
+                r[k]
+            );
+            checked[usize::from(cream)] += 1;
+        }
+    }
+    assert!(checked[0] > 1000 && checked[1] > 1000, "{checked:?}");
+}
+
+/// A missing texture is a warning naming it; the surface keeps its `Kd`.
+#[test]
+fn a_missing_texture_is_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    fs::write(
+        dir.path().join("m.mtl"),
+        "newmtl t\nKd 1 0 0\nmap_Kd nowhere.png\n",
+    )
+    .unwrap();
+    fs::write(
+        dir.path().join("m.obj"),
+        "mtllib m.mtl\nusemtl t\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n",
+    )
+    .unwrap();
+    let stderr = quatrace_ok(dir.path(), &["render", "m.obj", "-o", "m.exr", "-q"]);
+    assert!(
+        stderr.contains("warning: ") && stderr.contains("nowhere.png"),
+        "{stderr}"
+    );
+}

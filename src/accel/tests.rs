@@ -16,6 +16,7 @@ fn mesh(name: &str, (positions, triangles): (Vec<Vec3>, Vec<[u32; 3]>)) -> Mesh 
         triangles,
         color: Vec3::ONE,
         triangle_colors: vec![],
+        surface: Default::default(),
     }
 }
 

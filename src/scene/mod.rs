@@ -25,6 +25,7 @@
 
 pub mod animation;
 pub mod builtin;
+pub mod material;
 mod obj;
 mod plain_obj;
 mod spec;
@@ -34,6 +35,7 @@ use crate::lighting::Lighting;
 use crate::transform::InstanceTransform;
 pub use animation::{Animation, Key, Track};
 use glam::{DVec3, Vec3};
+pub use material::{Material, Surface, Texture};
 use std::f64::consts::FRAC_PI_2;
 use std::path::{Path, PathBuf};
 
@@ -85,6 +87,8 @@ pub struct Mesh {
     pub color: Vec3,
     /// Per-triangle colours from the OBJ's materials (`Kd`), or empty.
     pub triangle_colors: Vec<Vec3>,
+    /// Normals, texture coordinates and materials from the OBJ, for the lit ray tracer.
+    pub surface: Surface,
 }
 
 /// The unnormalised face normal `(b − a) × (c − a)` of a triangle, in `f64` (its length is twice

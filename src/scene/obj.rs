@@ -1,8 +1,9 @@
 //! OBJ/MTL meshes through tobj (triangulated), with checks that locate problems by file and line.
 
-use super::{plain_obj, Mesh, SceneError, MAX_COORDINATE};
-use glam::Vec3;
+use super::{plain_obj, Material, Mesh, SceneError, Surface, Texture, MAX_COORDINATE};
+use glam::{Vec2, Vec3};
 use std::path::Path;
+use std::sync::Arc;
 
 /// tobj's options: triangulate polygons, keep OBJ face order, drop points and lines.
 pub(super) const LOAD_OPTIONS: tobj::LoadOptions = tobj::LoadOptions {
@@ -39,14 +40,15 @@ pub fn load(path: &Path, name: &str, warnings: &mut Vec<String>) -> Result<Mesh,
             triangles,
             color: DEFAULT_COLOR,
             triangle_colors: Vec::new(),
+            surface: Default::default(),
         });
     }
     let (models, materials) =
         tobj::load_obj(path, &LOAD_OPTIONS).map_err(|e| obj_error(path, e))?;
-    let kd: Vec<Option<Vec3>> = match materials {
+    let materials = match materials {
         Ok(materials) => materials
             .iter()
-            .map(|m| m.diffuse.map(Vec3::from))
+            .map(|m| material(m, path, name, warnings))
             .collect(),
         Err(e) => {
             warnings.push(format!(
@@ -59,28 +61,57 @@ pub fn load(path: &Path, name: &str, warnings: &mut Vec<String>) -> Result<Mesh,
     let mut positions = Vec::new();
     let mut triangles = Vec::new();
     let mut triangle_colors = Vec::new();
+    let mut surface = Surface::default();
+    let (mut has_normals, mut has_uvs) = (true, true);
     for model in &models {
-        let model_color = model
-            .mesh
-            .material_id
-            .and_then(|m| kd.get(m).copied().flatten());
+        let mesh = &model.mesh;
+        let material = mesh.material_id.filter(|&m| m < materials.len());
         let base = positions.len() as u32;
-        positions.extend(
-            model
-                .mesh
-                .positions
-                .chunks_exact(3)
-                .map(|p| Vec3::new(p[0], p[1], p[2])),
-        );
+        positions.extend(mesh.positions.chunks_exact(3).map(Vec3::from_slice));
         triangles.extend(
-            model
-                .mesh
-                .indices
+            mesh.indices
                 .chunks_exact(3)
                 .map(|t| [base + t[0], base + t[1], base + t[2]]),
         );
-        triangle_colors.resize(triangles.len(), model_color.unwrap_or(DEFAULT_COLOR));
+        let color = material.map_or(DEFAULT_COLOR, |m: usize| materials[m].diffuse);
+        triangle_colors.resize(triangles.len(), color);
+        surface
+            .triangle_materials
+            .resize(triangles.len(), material.map_or(u32::MAX, |m| m as u32));
+        has_normals &= mesh.normal_indices.len() == mesh.indices.len();
+        has_uvs &= mesh.texcoord_indices.len() == mesh.indices.len();
+        if has_normals {
+            let normal = |k: &u32| Vec3::from_slice(&mesh.normals[3 * *k as usize..][..3]);
+            let corners = mesh.normal_indices.chunks_exact(3);
+            surface
+                .corner_normals
+                .extend(corners.map(|t| [normal(&t[0]), normal(&t[1]), normal(&t[2])]));
+        }
+        if has_uvs {
+            let uv = |k: &u32| Vec2::from_slice(&mesh.texcoords[2 * *k as usize..][..2]);
+            let corners = mesh.texcoord_indices.chunks_exact(3);
+            surface
+                .corner_uvs
+                .extend(corners.map(|t| [uv(&t[0]), uv(&t[1]), uv(&t[2])]));
+        }
     }
+    // Normals and coordinates count only if every face has them and they are finite.
+    let finite_normals = surface
+        .corner_normals
+        .iter()
+        .flatten()
+        .all(|n| n.is_finite());
+    if !has_normals || !finite_normals {
+        surface.corner_normals.clear();
+    }
+    let finite_uvs = surface.corner_uvs.iter().flatten().all(|uv| uv.is_finite());
+    if !has_uvs || !finite_uvs {
+        surface.corner_uvs.clear();
+    }
+    if materials.is_empty() {
+        surface.triangle_materials.clear();
+    }
+    surface.materials = materials;
     if triangle_colors.iter().all(|&c| c == DEFAULT_COLOR) {
         triangle_colors.clear();
     }
@@ -90,7 +121,47 @@ pub fn load(path: &Path, name: &str, warnings: &mut Vec<String>) -> Result<Mesh,
         triangles,
         color: DEFAULT_COLOR,
         triangle_colors,
+        surface,
     })
+}
+
+/// A tobj material as ours; its `map_Kd` (a PNG, relative to the OBJ) is loaded, or left out with
+/// a warning if it cannot be.
+fn material(m: &tobj::Material, obj: &Path, name: &str, warnings: &mut Vec<String>) -> Material {
+    let defaults = Material::default();
+    let finite = |v: Option<[f32; 3]>| {
+        v.map(Vec3::from)
+            .filter(|v| v.is_finite() && v.min_element() >= 0.0)
+    };
+    let diffuse_texture = m.diffuse_texture.as_ref().and_then(|file| {
+        let texture_path = obj.parent().unwrap_or(Path::new(".")).join(file);
+        Texture::load_png(&texture_path)
+            .map_err(|e| {
+                warnings.push(format!(
+                    "{}: mesh '{name}': material '{}': texture {} left out ({e})",
+                    obj.display(),
+                    m.name,
+                    texture_path.display()
+                ))
+            })
+            .ok()
+            .map(Arc::new)
+    });
+    Material {
+        diffuse: finite(m.diffuse).unwrap_or(defaults.diffuse),
+        specular: finite(m.specular).unwrap_or(defaults.specular),
+        shininess: m
+            .shininess
+            .filter(|s| s.is_finite() && *s >= 0.0)
+            .unwrap_or(defaults.shininess),
+        emission: finite(m.emissive).unwrap_or(defaults.emission),
+        opacity: m
+            .dissolve
+            .filter(|d| (0.0..=1.0).contains(d))
+            .unwrap_or(defaults.opacity),
+        illumination: m.illumination_model.unwrap_or(defaults.illumination),
+        diffuse_texture,
+    }
 }
 
 /// Validates a loaded mesh: not empty, finite coordinates within range, indices in range.

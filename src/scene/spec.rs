@@ -760,6 +760,7 @@ fn builtin_mesh(
         triangles: geometry.1,
         color: Vec3::splat(0.8),
         triangle_colors: Vec::new(),
+        surface: Default::default(),
     })
 }
 
