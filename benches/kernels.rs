@@ -31,6 +31,7 @@ fn kernels(c: &mut Criterion) {
         translation: DVec3::new(1.0, 2.0, 3.0),
         rotation,
         scale: DVec3::new(0.7, 1.3, 0.9),
+        mirror: None,
     };
     let direction = camera.ray_direction(960.5, 540.5);
     c.bench_function("instance_ray_transform", |b| {

@@ -166,8 +166,14 @@ fn normals_and_distances_belong_to_the_hit_triangle_in_both_paths() {
                 }
                 covered += 1;
                 // A mirroring instance flips the world triangle's winding, not its outside.
-                let scale = scene.instances[instance[k] as usize].transform.scale;
-                let handedness = (scale.x * scale.y * scale.z).signum();
+                let transform = &scene.instances[instance[k] as usize].transform;
+                let scale = transform.scale;
+                let reflections = if transform.mirror.is_some() {
+                    -1.0
+                } else {
+                    1.0
+                };
+                let handedness = (scale.x * scale.y * scale.z).signum() * reflections;
                 let triangle = world_triangle(&scene, instance[k], primitive[k]);
                 let expected = handedness * face_normal(triangle).normalize();
                 assert!(
@@ -225,4 +231,41 @@ fn a_negatively_scaled_instance_keeps_outward_normals() {
         seen[instance[k] as usize] += 1;
     }
     assert!(seen.iter().all(|&n| n > 200), "{seen:?}");
+}
+
+/// `mirror = [1, 0, 0]` (the reflection sandwich M p M in the plane ⊥ X) is the scale (−1, 1, 1):
+/// the two scenes write the same bytes, normals and ids included.
+#[test]
+fn a_mirrored_instance_is_its_negative_scale() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = |placement: &str| {
+        format!(
+            "[camera]\nposition = [0, 1, 6]\nlook_at = [0, 0, 0]\n[[mesh]]\nname = \"t\"\nbuiltin = \"torus\"\n\
+             [[instance]]\nmesh = \"t\"\naxis = [1, 2, 0]\nangle_deg = 50\n{placement}\n"
+        )
+    };
+    let mut files = Vec::new();
+    for (name, placement) in [
+        ("mirrored", "scale = [1, 0.5, 1.5]\nmirror = [1, 0, 0]"),
+        ("scaled", "scale = [-1, 0.5, 1.5]"),
+    ] {
+        std::fs::write(dir.path().join(format!("{name}.toml")), scene(placement)).unwrap();
+        let out = format!("{name}.exr");
+        quatrace_ok(
+            dir.path(),
+            &[
+                "render",
+                &format!("{name}.toml"),
+                "-o",
+                &out,
+                "-q",
+                "--width",
+                "96",
+                "--height",
+                "64",
+            ],
+        );
+        files.push(std::fs::read(dir.path().join(out)).unwrap());
+    }
+    assert_eq!(files[0], files[1]);
 }

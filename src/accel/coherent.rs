@@ -48,10 +48,10 @@ impl Affine {
         values
     }
 
-    /// The same function of instance-local points: `f(T + q (S ⊙ x) q*)`.
+    /// The same function of instance-local points: `f(T + q (S ⊙ (M x M)) q*)`.
     fn to_local(self, t: &InstanceTransform) -> Self {
         Self {
-            n: t.scale * t.rotation.rotate_inverse(self.n),
+            n: t.local_from_world_covector(self.n),
             c: self.at(t.translation),
         }
     }

@@ -64,7 +64,8 @@ fn random_unit_quaternion(rng: &mut TestRng) -> Quaternion {
     }
 }
 
-/// `n` rotated, non-uniformly scaled instances of two meshes on a jittered grid.
+/// `n` rotated, non-uniformly scaled (some negatively, some mirrored) instances of two meshes on a
+/// jittered grid.
 fn many_instances(n: usize, rng: &mut TestRng) -> Scene {
     let meshes = vec![sphere_mesh(16), mesh("cube", crate::scene::builtin::cube())];
     let side = (n as f64).sqrt().ceil() as usize;
@@ -83,6 +84,8 @@ fn many_instances(n: usize, rng: &mut TestRng) -> Scene {
                     rng.random_range(0.4..1.3) * if i % 7 == 3 { -1.0 } else { 1.0 },
                     rng.random_range(0.4..1.3),
                 ),
+                // Some are mirrored by the reflection sandwich first, in a random plane.
+                mirror: (i % 5 == 1).then(|| random_unit_quaternion(rng).vector.normalize()),
             },
             color: None,
             reflectance: 0.0,
@@ -244,6 +247,7 @@ fn rays_through_shared_vertices_and_edges_never_leak() {
         translation: DVec3::new(0.3, -0.2, 0.1),
         rotation: random_unit_quaternion(&mut rng),
         scale: DVec3::new(1.5, 0.7, 1.1),
+        mirror: None,
     };
     let instances = vec![Instance {
         mesh: 0,
@@ -493,6 +497,7 @@ fn negative_zero_direction_components_do_not_cull() {
         translation: DVec3::new(0.3, 0.2, -4.0),
         rotation: Quaternion::from_axis_angle(DVec3::Z, std::f64::consts::PI),
         scale: DVec3::new(0.5, 0.8, 0.5),
+        mirror: None,
     };
     let scene = scene_of(
         vec![cube],

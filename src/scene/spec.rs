@@ -152,6 +152,7 @@ struct InstanceSpec {
     scale: Option<ScaleSpec>,
     color: Option<Vec3Spec>,
     reflectance: Option<Number>,
+    mirror: Option<Vec3Spec>,
     keyframes: Option<Vec<InstanceKeySpec>>,
 }
 
@@ -838,10 +839,23 @@ fn instance(
             ),
         ));
     }
+    let mirror = match spec.mirror {
+        Some(m) => match cx.vector(&field("mirror"), m)?.try_normalize() {
+            Some(m) => Some(m),
+            None => {
+                return Err(cx.error(
+                    &field("mirror"),
+                    "the mirror plane's normal must not be the zero vector",
+                ))
+            }
+        },
+        None => None,
+    };
     let transform = InstanceTransform {
         translation,
         rotation,
         scale,
+        mirror,
     };
     let color = cx.color(&field("color"), spec.color)?;
     let track = spec
