@@ -8,8 +8,13 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// Big enough that the EXR (5 channels × 4 bytes × 16M pixels) takes a while to write.
+/// Big enough that the EXR (10 channels × 4 bytes × 16M pixels) takes a while to write.
 const LARGE: [&str; 4] = ["--width", "4000", "--height", "4000"];
+
+/// A headlit scene (no lights: one ray per pixel), quick to trace at that size.
+const SCENE: &str =
+    "[camera]\nposition = [0, 0, 4]\n[[mesh]]\nname = \"s\"\nbuiltin = \"sphere\"\n\
+                     [[instance]]\nmesh = \"s\"\n";
 
 /// The hidden temporary files (`.NAME.PID.tmp`) in `dir`.
 fn temporary_files(dir: &Path) -> Vec<String> {
@@ -24,8 +29,9 @@ fn temporary_files(dir: &Path) -> Vec<String> {
 /// being written, sends `signal`, and returns the exit code.
 fn signal_during_write(dir: &Path, signal: &str) -> Option<i32> {
     fs::write(dir.join("out.exr"), "previous").unwrap();
+    fs::write(dir.join("s.toml"), SCENE).unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_quatrace"))
-        .args(["render", "-o", "out.exr", "-q"])
+        .args(["render", "s.toml", "-o", "out.exr", "-q"])
         .args(LARGE)
         .current_dir(dir)
         .stderr(Stdio::null())
@@ -75,7 +81,7 @@ fn a_killed_render_leaves_the_previous_file_intact() {
     quatrace_ok(
         dir.path(),
         &[
-            "render", "-o", "out.exr", "-q", "--width", "64", "--height", "48",
+            "render", "s.toml", "-o", "out.exr", "-q", "--width", "64", "--height", "48",
         ],
     );
     let exr = read_exr(&dir.path().join("out.exr"));
@@ -92,7 +98,7 @@ fn render_onto_tmpfs(options: &str) -> (Option<i32>, String, String) {
     let script = format!(
         "mount -t tmpfs -o size=256k tmpfs mnt && echo previous > mnt/out.exr && \
          mount -o remount,{options} mnt && \
-         {quatrace} render -o mnt/out.exr -q --width 300 --height 200; code=$?; \
+         {quatrace} render -o mnt/out.exr -q --width 300 --height 200 --spp 1; code=$?; \
          ls -a mnt; cat mnt/out.exr; exit $code",
         quatrace = env!("CARGO_BIN_EXE_quatrace"),
     );

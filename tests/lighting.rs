@@ -94,7 +94,7 @@ fn a_perfect_mirror_shows_the_environment_along_the_reflected_ray() {
 #[test]
 fn samples_per_pixel_change_colour_only_and_do_not_depend_on_threads() {
     let dir = tempfile::tempdir().unwrap();
-    let lit = fs::read_to_string(scenes_dir().join("lit.toml")).unwrap();
+    let lit = quatrace::scene::DEFAULT_SCENE;
     let size = ["--width", "96", "--height", "54"];
     let one = render(
         dir.path(),

@@ -119,6 +119,22 @@ impl Texture {
         })
     }
 
+    /// The built-in `"checker"`: one period of a light and a dark grey square each way (16 × 16
+    /// texels, so that bilinear filtering softens only the squares' edges).
+    pub fn checker() -> Self {
+        let (light, dark) = (Vec3::splat(0.8), Vec3::splat(0.25));
+        let texels = (0..16 * 16)
+            .map(|k| {
+                if ((k % 16) / 8 + (k / 16) / 8) % 2 == 0 {
+                    light
+                } else {
+                    dark
+                }
+            })
+            .collect();
+        Self::new(16, 16, texels).expect("16 × 16 texels")
+    }
+
     /// Reads an 8-bit sRGB PNG (grey, grey + alpha, RGB or RGBA; alpha is ignored).
     pub fn load_png(path: &Path) -> Result<Self, String> {
         let file = std::fs::File::open(path).map_err(|e| e.to_string())?;

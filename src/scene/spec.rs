@@ -1,8 +1,8 @@
 //! The TOML scene format (see the module docs of `scene`) and its validation into a [`Scene`].
 
 use super::{
-    builtin, framing_camera, obj, world_bounds, Animation, Instance, Key, Mesh, Scene, SceneError,
-    Track, MAX_COORDINATE,
+    builtin, framing_camera, obj, world_bounds, Animation, Instance, Key, Material, Mesh, Scene,
+    SceneError, Texture, Track, MAX_COORDINATE,
 };
 use crate::camera::{look_at_orientation, Camera, LookAtError};
 use crate::lighting::{Environment, Light, Lighting};
@@ -137,6 +137,8 @@ struct MeshSpec {
     bumpy: Option<bool>,
     minor_radius: Option<Number>,
     color: Option<Vec3Spec>,
+    texture: Option<String>,
+    texture_repeat: Option<Number>,
 }
 
 #[derive(Deserialize)]
@@ -553,6 +555,69 @@ fn camera(
     Ok((camera, track))
 }
 
+/// A mesh's `texture`: `"checker"` (built in) or a PNG relative to the scene file, replacing the
+/// diffuse texture of every material (the colour multiplies it: `color`, else white), on the
+/// mesh's own UVs, else on a planar projection from above (`u` along x, `v` along −z over the
+/// mesh's bounds), repeated `texture_repeat` times.
+fn texture_mesh(
+    cx: &Context,
+    prefix: &str,
+    mesh: &mut Mesh,
+    name: &str,
+    repeat: Option<Number>,
+    base: &Path,
+    color: Option<Vec3>,
+) -> Result<(), SceneError> {
+    let field = |name: &str| format!("{prefix}.{name}");
+    let repeat = match repeat {
+        Some(r) => cx.finite(&field("texture_repeat"), r)?,
+        None => 1.0,
+    };
+    if !(repeat > 0.0 && repeat <= 1e6) {
+        return Err(cx.error(
+            &field("texture_repeat"),
+            format!("must be in (0, 1e6], got {repeat}"),
+        ));
+    }
+    let texture = if name == "checker" {
+        Texture::checker()
+    } else {
+        let path = base.join(name);
+        Texture::load_png(&path).map_err(|e| {
+            cx.error(
+                &field("texture"),
+                format!("cannot read the PNG {}: {e}", path.display()),
+            )
+        })?
+    };
+    let texture = Some(std::sync::Arc::new(texture));
+    let (lo, hi) = mesh.bounds();
+    let surface = &mut mesh.surface;
+    if surface.materials.is_empty() {
+        surface.materials.push(Material::default());
+        surface.triangle_materials = vec![0; mesh.triangles.len()];
+    }
+    for material in &mut surface.materials {
+        material.diffuse = color.unwrap_or(Vec3::ONE);
+        material.diffuse_texture = texture.clone();
+    }
+    if surface.corner_uvs.is_empty() {
+        let extent = (hi - lo).max(DVec3::splat(1e-12));
+        let uv = |v: u32| {
+            let p = mesh.positions[v as usize].as_dvec3();
+            let u = (p.x - lo.x) / extent.x * repeat;
+            let v = (hi.z - p.z) / extent.z * repeat;
+            glam::Vec2::new(u as f32, v as f32)
+        };
+        surface.corner_uvs = mesh.triangles.iter().map(|t| t.map(uv)).collect();
+    } else {
+        for corners in &mut surface.corner_uvs {
+            *corners = corners.map(|uv| uv * repeat as f32);
+        }
+    }
+    Ok(())
+}
+
 /// `[[light]]`, `[environment]` and `[render]`.
 fn lighting(
     cx: &mut Context,
@@ -703,9 +768,23 @@ fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>
                 ));
             }
         };
-        if let Some(color) = cx.color(&format!("{prefix}.color"), spec.color)? {
+        let color = cx.color(&format!("{prefix}.color"), spec.color)?;
+        if let Some(color) = color {
             mesh.color = color;
             mesh.triangle_colors.clear();
+        }
+        if let Some(texture) = &spec.texture {
+            texture_mesh(
+                cx,
+                &prefix,
+                &mut mesh,
+                texture,
+                spec.texture_repeat,
+                base,
+                color,
+            )?;
+        } else if spec.texture_repeat.is_some() {
+            return Err(cx.error(&format!("{prefix}.texture_repeat"), "needs a `texture`"));
         }
         meshes.push(mesh);
     }
