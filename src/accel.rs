@@ -411,14 +411,7 @@ impl Blas {
             &self.bvh,
             oct,
             stack,
-            // Once something is found every node is culled, and the traversal drains its stack.
-            |node| {
-                if found.get() {
-                    0
-                } else {
-                    intersect_node(node, &box_ray, oct)
-                }
-            },
+            until_found(&found, &box_ray, oct),
             |slot| {
                 if !found.get() {
                     found.set(ray.intersect(&self.triangles[slot], t_max).is_some());
@@ -457,6 +450,22 @@ impl Blas {
             + self.bvh.primitive_indices.len() * 4
             + self.triangles.len() * size_of::<[Vec3A; 3]>()
             + self.triangle_ids.len() * 4
+    }
+}
+
+/// The node test of an any-hit traversal: the ray's child hits until `found` is set, then none,
+/// so that the traversal only drains its stack.
+fn until_found<'a>(
+    found: &'a Cell<bool>,
+    box_ray: &'a obvhs::ray::Ray,
+    oct: u32,
+) -> impl FnMut(&CwBvhNode) -> u32 + 'a {
+    move |node| {
+        if found.get() {
+            0
+        } else {
+            intersect_node(node, box_ray, oct)
+        }
     }
 }
 
@@ -573,13 +582,7 @@ impl Accel {
             &self.tlas,
             oct,
             &mut tlas_stack,
-            |node| {
-                if found.get() {
-                    0
-                } else {
-                    intersect_node(node, &box_ray, oct)
-                }
-            },
+            until_found(&found, &box_ray, oct),
             |slot| {
                 if !found.get() {
                     let entry = &self.instances[self.tlas.primitive_indices[slot] as usize];

@@ -222,7 +222,9 @@ const MAX_FRAMES: i64 = 100_000;
 fn frame_range(text: &str) -> Result<(i64, i64), String> {
     let parse = |s: &str| s.trim().parse::<i64>().ok();
     match text.split_once("..").map(|(a, b)| (parse(a), parse(b))) {
-        Some((Some(a), Some(b))) if a <= b && b - a < MAX_FRAMES => Ok((a, b)),
+        Some((Some(a), Some(b))) if a <= b && b.checked_sub(a).is_some_and(|n| n < MAX_FRAMES) => {
+            Ok((a, b))
+        }
         Some((Some(a), Some(b))) if a <= b => {
             Err(format!("'{text}' is more than {MAX_FRAMES} frames"))
         }

@@ -185,6 +185,12 @@ fn bad_flags_are_usage_errors() {
         &["render", "s.toml", "-o", "o.exr", "--frame", "nan"],
         "--frame",
     );
+    assert_usage_error(&["render", "s.toml", "-o", "o.exr", "--spp", "0"], "--spp");
+    let whole_range = format!("--frames={}..{}", i64::MIN, i64::MAX);
+    assert_usage_error(
+        &["render", "s.toml", "-o", "o.exr", &whole_range],
+        "more than",
+    );
     for limit in ["0", "nan", "inf", "lots"] {
         assert_usage_error(
             &["render", "s.toml", "-o", "o.exr", "--memory-limit", limit],

@@ -120,6 +120,26 @@ struct KeySpec {
     rotation: Option<[Number; 4]>,
 }
 
+impl From<CameraKeySpec> for KeySpec {
+    fn from(k: CameraKeySpec) -> Self {
+        Self {
+            frame: k.frame,
+            position: k.position,
+            rotation: k.rotation,
+        }
+    }
+}
+
+impl From<InstanceKeySpec> for KeySpec {
+    fn from(k: InstanceKeySpec) -> Self {
+        Self {
+            frame: k.frame,
+            position: k.translation,
+            rotation: k.rotation,
+        }
+    }
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ImageSpec {
@@ -284,15 +304,16 @@ impl Context<'_> {
     /// The key frames under `prefix.keyframes` (`position_name` being `position` or
     /// `translation`), fields left out taking the static pose: at least one key, finite frames in
     /// strictly increasing order, positions and rotations validated like the static ones.
-    fn track(
+    fn track<K: Into<KeySpec>>(
         &mut self,
         prefix: &str,
         position_name: &str,
-        keys: Vec<KeySpec>,
+        keys: Option<Vec<K>>,
         (position, rotation): (DVec3, Quaternion),
-    ) -> Result<Track, SceneError> {
+    ) -> Result<Option<Track>, SceneError> {
+        let Some(keys) = keys else { return Ok(None) };
         let mut parsed: Vec<Key> = Vec::with_capacity(keys.len());
-        for (k, spec) in keys.into_iter().enumerate() {
+        for (k, spec) in keys.into_iter().map(Into::into).enumerate() {
             let field = |name: &str| format!("{prefix}.keyframes[{k}].{name}");
             let frame = self.finite(&field("frame"), spec.frame)?;
             if let Some(previous) = parsed.last().filter(|p| p.frame >= frame) {
@@ -316,7 +337,7 @@ impl Context<'_> {
                 },
             });
         }
-        Track::new(parsed).ok_or_else(|| {
+        Track::new(parsed).map(Some).ok_or_else(|| {
             self.error(
                 &format!("{prefix}.keyframes"),
                 "needs at least one key (or leave it out)",
@@ -537,20 +558,7 @@ fn camera(
     )?;
     let fov_y = cx.angle_in_open_range("camera.fov_y_deg", c.fov_y_deg, 45.0)?;
     let theta = cx.angle_in_open_range("camera.theta_deg", c.theta_deg, 90.0)?;
-    let track = c
-        .keyframes
-        .map(|keys| {
-            let keys = keys
-                .into_iter()
-                .map(|k| KeySpec {
-                    frame: k.frame,
-                    position: k.position,
-                    rotation: k.rotation,
-                })
-                .collect();
-            cx.track("camera", "position", keys, (position, orientation))
-        })
-        .transpose()?;
+    let track = cx.track("camera", "position", c.keyframes, (position, orientation))?;
     let camera = Camera::new(position, orientation, fov_y, theta, width, height);
     Ok((camera, track))
 }
@@ -937,20 +945,12 @@ fn instance(
         mirror,
     };
     let color = cx.color(&field("color"), spec.color)?;
-    let track = spec
-        .keyframes
-        .map(|keys| {
-            let keys = keys
-                .into_iter()
-                .map(|k| KeySpec {
-                    frame: k.frame,
-                    position: k.translation,
-                    rotation: k.rotation,
-                })
-                .collect();
-            cx.track(&prefix, "translation", keys, (translation, rotation))
-        })
-        .transpose()?;
+    let track = cx.track(
+        &prefix,
+        "translation",
+        spec.keyframes,
+        (translation, rotation),
+    )?;
     // Every pose lies within the keys' (and the static pose's) placements: positions interpolate
     // between keys, and a rotation moves no point farther from the translation.
     let (lo, hi) = mesh_bounds[mesh];
