@@ -13,6 +13,8 @@ pub fn exercise(mut scene: Scene) {
     }
     let (width, height) = (scene.camera.width.min(24), scene.camera.height.min(16));
     scene.set_resolution(width, height);
+    // Lights, mirrors and textures are exercised; many samples per pixel would only slow it.
+    scene.lighting.samples_per_pixel = scene.lighting.samples_per_pixel.min(2);
     let hidden = indicatif::ProgressBar::hidden();
     let accel = Accel::build(&scene, BvhQuality::Fast.settings());
     let ray = quatrace::render::render(&scene, &accel, &hidden);
