@@ -9,16 +9,8 @@ const SIZE: [&str; 4] = ["--width", "96", "--height", "54"];
 
 /// The `position` and `rotation` of the camera in an EXR's `quatrace.camera` header.
 fn camera_pose(path: &std::path::Path) -> (Vec<f64>, Vec<f64>) {
-    let toml: toml::Table = read_exr(path).quatrace_camera.unwrap().parse().unwrap();
-    let floats = |key: &str| -> Vec<f64> {
-        toml[key]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_float().unwrap())
-            .collect()
-    };
-    (floats("position"), floats("rotation"))
+    let camera = header_camera(&read_exr(path));
+    (floats(&camera, "position"), floats(&camera, "rotation"))
 }
 
 #[test]

@@ -103,20 +103,11 @@ fn the_header_holds_the_exact_camera_as_toml() {
     let path = scenes_dir().join("rolled_camera.toml");
     let exr = image("render", &path);
     let camera = scene(&path).camera;
-    let text = exr.quatrace_camera.expect("a quatrace.camera attribute");
-    let toml: toml::Table = text.parse().unwrap();
-    let floats = |key: &str| -> Vec<f64> {
-        toml[key]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_float().unwrap())
-            .collect()
-    };
-    assert_eq!(floats("position"), camera.position.to_array());
+    let toml = header_camera(&exr);
+    assert_eq!(floats(&toml, "position"), camera.position.to_array());
     let q = camera.orientation;
     assert_eq!(
-        floats("rotation"),
+        floats(&toml, "rotation"),
         [q.vector.x, q.vector.y, q.vector.z, q.mass]
     );
     assert_eq!(

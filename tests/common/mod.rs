@@ -111,6 +111,25 @@ pub fn read_exr(path: &Path) -> Exr {
     }
 }
 
+/// The `quatrace.camera` header attribute parsed as TOML.
+pub fn header_camera(exr: &Exr) -> toml::Table {
+    let text = exr
+        .quatrace_camera
+        .as_ref()
+        .expect("a quatrace.camera attribute");
+    text.parse().expect("the attribute is TOML")
+}
+
+/// The array of floats under `key` in a TOML table.
+pub fn floats(table: &toml::Table, key: &str) -> Vec<f64> {
+    table[key]
+        .as_array()
+        .unwrap_or_else(|| panic!("{key} is an array"))
+        .iter()
+        .map(|v| v.as_float().expect("a float"))
+        .collect()
+}
+
 /// Reads a JSON file written by `--stats` and asserts that each of `keys` holds a number.
 pub fn assert_stats_keys(path: &Path, keys: &[&str]) -> serde_json::Value {
     let stats: serde_json::Value =
