@@ -73,6 +73,9 @@ pub const MAX_BOUNCES: u32 = 4;
 /// Secondary rays start this far (relative to the hit point's magnitude) off the surface.
 const SURFACE_OFFSET: f64 = 1e-6;
 
+/// See-through surfaces a shadow ray passes at most; behind more, the light counts as blocked.
+const MAX_SHADOW_LAYERS: u32 = 16;
+
 /// Sample `s` of `n` of pixel `(i, j)`: stratified over a ⌈√n⌉ × ⌈√n⌉ grid, jittered in its cell
 /// by a hash of the pixel and the sample (never by a thread's state); one sample is the centre.
 pub fn pixel_sample(i: u32, j: u32, s: u32, n: u32) -> (f64, f64) {
@@ -109,14 +112,23 @@ pub struct Tracer<'a> {
     scene: &'a Scene,
     accel: &'a Accel,
     shader: &'a Shader<'a>,
+    /// Whether any material lets light through (`d < 1`): only then do shadow rays look at what
+    /// they hit instead of stopping at the first hit.
+    see_through: bool,
 }
 
 impl<'a> Tracer<'a> {
     pub fn new(scene: &'a Scene, accel: &'a Accel, shader: &'a Shader<'a>) -> Self {
+        let see_through = scene
+            .meshes
+            .iter()
+            .flat_map(|m| &m.surface.materials)
+            .any(|m| m.opacity < 1.0);
         Self {
             scene,
             accel,
             shader,
+            see_through,
         }
     }
 
@@ -249,7 +261,7 @@ impl<'a> Tracer<'a> {
                 |m| m.diffuse_at(uv),
             )
         });
-        let offset = facing * (SURFACE_OFFSET * (1.0 + point.abs().max_element()));
+        let offset = off_surface(point, facing);
         SurfacePoint {
             origin: point + offset,
             behind: point - offset,
@@ -266,7 +278,7 @@ impl<'a> Tracer<'a> {
 
     /// Light `light` arriving at `origin` (just off a surface with unit `normal`): the light
     /// received by a surface facing it and the unit direction towards it, or `None` if it is
-    /// behind the surface or a shadow ray (any-hit) finds something in between.
+    /// behind the surface or the shadow ray is blocked ([`Tracer::transmittance`]).
     fn direct(
         &self,
         light: &Light,
@@ -304,8 +316,53 @@ impl<'a> Tracer<'a> {
             origin,
             direction: to_light,
         };
-        (!self.accel.occluded(&shadow, t_max * (1.0 - 1e-4))).then_some((received, unit))
+        let transmitted = self.transmittance(shadow, t_max * (1.0 - 1e-4));
+        (transmitted > 0.0).then_some((received * transmitted, unit))
     }
+
+    /// The share of light that reaches along `shadow` up to `t_max`: 1 if nothing is in between,
+    /// the product of `1 − d` over the see-through surfaces it crosses, 0 if it meets an opaque
+    /// one (or more than [`MAX_SHADOW_LAYERS`]). Without see-through materials, one any-hit
+    /// traversal answers it.
+    fn transmittance(&self, mut shadow: WorldRay, mut t_max: f32) -> f32 {
+        if !self.see_through {
+            return if self.accel.occluded(&shadow, t_max) {
+                0.0
+            } else {
+                1.0
+            };
+        }
+        let mut transmitted = 1.0;
+        for _ in 0..MAX_SHADOW_LAYERS {
+            let Some(hit) = self.accel.intersect(&shadow).filter(|h| h.t <= t_max) else {
+                return transmitted;
+            };
+            let instance = &self.scene.instances[hit.instance as usize];
+            let surface = &self.scene.meshes[instance.mesh].surface;
+            let opacity = surface
+                .material(hit.primitive as usize)
+                .map_or(1.0, |m| m.opacity);
+            transmitted *= 1.0 - opacity;
+            if transmitted <= 0.0 {
+                return 0.0;
+            }
+            let point = shadow.origin + hit.mass * shadow.direction;
+            let normal = self.shader.world_normal(hit.instance, hit.normal);
+            let ahead = if normal.dot(shadow.direction) > 0.0 {
+                normal
+            } else {
+                -normal
+            };
+            shadow.origin = point + off_surface(point, ahead);
+            t_max -= hit.t;
+        }
+        0.0
+    }
+}
+
+/// How far a secondary ray from `point` starts off the surface, towards the unit `side`.
+fn off_surface(point: DVec3, side: DVec3) -> DVec3 {
+    side * (SURFACE_OFFSET * (1.0 + point.abs().max_element()))
 }
 
 /// A shaded point: see [`Tracer::surface_at`].

@@ -54,6 +54,38 @@ fn a_directional_light_shades_by_cosine_and_casts_an_exact_shadow() {
     );
 }
 
+/// A unit cube about the origin whose faces have material `glass` of `glass.mtl`.
+const GLASS_CUBE_OBJ: &str = "mtllib glass.mtl\nusemtl glass\n\
+    v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n\
+    f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\n\
+    f 4 7 3\nf 4 8 7\nf 1 5 8\nf 1 8 4\nf 2 3 7\nf 2 7 6\n";
+
+/// The box of [`SHADOW_SCENE`] made see-through (`d 0.25`): the shadow ray from the ground
+/// crosses two of its faces, so the shadow receives exactly 0.75² of the light; an opaque box
+/// (`d 1`) blocks it all.
+#[test]
+fn a_see_through_surface_lets_one_minus_d_of_the_light_through_each_face() {
+    let dir = tempfile::tempdir().unwrap();
+    fs::write(dir.path().join("glass.obj"), GLASS_CUBE_OBJ).unwrap();
+    let scene = SHADOW_SCENE.replace("builtin = \"cube\"", "path = \"glass.obj\"");
+    let lit = 0.5 * 2.0 * std::f64::consts::FRAC_1_SQRT_2;
+    for (d, share) in [(0.25, 0.75 * 0.75), (1.0, 0.0)] {
+        fs::write(
+            dir.path().join("glass.mtl"),
+            format!("newmtl glass\nKd 1 1 1\nd {d}\n"),
+        )
+        .unwrap();
+        let exr = render(dir.path(), &scene, "o.exr", &[]);
+        let shadowed = pixel_of(dir.path(), DVec3::new(1.6, 0.0, 0.0));
+        let r = f64::from(exr.channel("R")[shadowed]);
+        assert!(
+            (r - lit * share).abs() < 1e-6,
+            "d {d}: {r} vs {}",
+            lit * share
+        );
+    }
+}
+
 /// A perfect mirror (reflectance 1) under an environment only: every pixel that sees the mirror
 /// shows the environment in the direction `N d N`, the reflection sandwich of its ray.
 #[test]
