@@ -82,7 +82,7 @@ impl Tile {
     }
 
     /// Number of pixels.
-    pub fn len(self) -> usize {
+    pub fn pixel_count(self) -> usize {
         ((self.x1 - self.x0) * (self.y1 - self.y0)) as usize
     }
 }
@@ -243,7 +243,7 @@ impl Film {
                     .par_iter()
                     .map(|&tile| {
                         let samples = render_tile(tile);
-                        debug_assert_eq!(samples.len(), tile.len());
+                        debug_assert_eq!(samples.len(), tile.pixel_count());
                         progress.inc(1);
                         samples
                     })
@@ -443,9 +443,11 @@ const MISS_VALUES: &str =
 /// encoder writes extra attributes in hash order and the files must be identical run to run.
 pub fn camera_attributes(camera: &Camera) -> LayerAttributes {
     use exr::meta::attribute::{AttributeValue, Text};
-    let mut attributes = LayerAttributes::default();
-    attributes.world_to_camera = Some(imath_matrix(world_to_camera(camera)));
-    attributes.world_to_normalized_device = Some(imath_matrix(world_to_ndc(camera)));
+    let mut attributes = LayerAttributes {
+        world_to_camera: Some(imath_matrix(world_to_camera(camera))),
+        world_to_normalized_device: Some(imath_matrix(world_to_ndc(camera))),
+        ..LayerAttributes::default()
+    };
     let (e, q) = (camera.position, camera.orientation);
     let toml = format!(
         "position = [{:?}, {:?}, {:?}]\nrotation = [{:?}, {:?}, {:?}, {:?}]\nfov_y_deg = {:?}\n\

@@ -7,6 +7,9 @@
 //! [`lighting`] (lights, shadows, mirrors, pixel samples) → [`film`] (EXR/PNG output) → [`cli`] (the command line, which
 //! checks the [`memory`] budget before the work starts).
 
+// `!(x > 0.0)` rather than `x <= 0.0` is deliberate throughout: NaN must fail the test.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod accel;
 pub mod bench;
 pub mod camera;

@@ -387,7 +387,7 @@ mod tests {
     fn samples_are_stratified_inside_the_pixel_and_reproducible() {
         assert_eq!(pixel_sample(3, 4, 0, 1), (3.5, 4.5));
         let n = 16;
-        let mut cells = vec![false; 16];
+        let mut cells = [false; 16];
         for s in 0..n {
             let (x, y) = pixel_sample(7, 2, s, n);
             assert!((7.0..8.0).contains(&x) && (2.0..3.0).contains(&y));

@@ -212,7 +212,7 @@ fn pixel_bounds(v: &[ScreenVertex; 3], width: u32, height: u32) -> Option<(u32, 
     let last = |hi: f64, size: u32| (hi - 0.5).floor().min(f64::from(size) - 1.0);
     let (i0, i1) = (first(min_x), last(max_x, width));
     let (j0, j1) = (first(min_y), last(max_y, height));
-    (i0 <= i1 && j0 <= j1).then(|| (i0 as u32, j0 as u32, i1 as u32, j1 as u32))
+    (i0 <= i1 && j0 <= j1).then_some((i0 as u32, j0 as u32, i1 as u32, j1 as u32))
 }
 
 /// The pixels of row `py` that may be inside the triangle, within `[first, last]`: each edge
@@ -237,7 +237,7 @@ fn row_span(v: &[ScreenVertex; 3], py: f64, first: u32, last: u32) -> Option<(u3
         }
     }
     let (first_px, last_px) = ((lo - 0.5).ceil(), (hi - 0.5).floor());
-    (first_px <= last_px).then(|| (first_px as u32, last_px as u32))
+    (first_px <= last_px).then_some((first_px as u32, last_px as u32))
 }
 
 /// Rows of a triangle spanning fewer pixel columns than this are not narrowed by [`row_span`].
@@ -352,7 +352,7 @@ fn rasterize_tile(
     tile: Tile,
 ) -> Vec<Sample> {
     let tile_width = (tile.x1 - tile.x0) as usize;
-    let mut nearest: Vec<Option<Fragment>> = vec![None; tile.len()];
+    let mut nearest: Vec<Option<Fragment>> = vec![None; tile.pixel_count()];
     for reference in bin {
         let t = &pieces[reference.piece as usize][reference.index as usize];
         let (i0, j0, i1, j1) = t.bounds;
@@ -445,8 +445,8 @@ mod tests {
                     std::mem::swap(&mut b, &mut c);
                 }
                 let owns = [owns_edge(&b, &c), owns_edge(&c, &a), owns_edge(&a, &b)];
-                for j in 0..6 {
-                    for i in 0..6 {
+                for (j, row) in counts.iter_mut().enumerate() {
+                    for (i, count) in row.iter_mut().enumerate() {
                         let (px, py) = (i as f64 + 0.5, j as f64 + 0.5);
                         let w = [
                             edge(&b, &c, px, py),
@@ -454,17 +454,17 @@ mod tests {
                             edge(&a, &b, px, py),
                         ];
                         if w.iter().zip(owns).all(|(&w, o)| w > 0.0 || (w == 0.0 && o)) {
-                            counts[j][i] += 1;
+                            *count += 1;
                         }
                     }
                 }
             }
             // Centres 0..=4 in x and y lie in the closed square; the top-left rule keeps the left and
             // top sides and drops the right and bottom ones: exactly the 4×4 pixels 0..4.
-            for j in 0..6 {
-                for i in 0..6 {
+            for (j, row) in counts.iter().enumerate() {
+                for (i, &count) in row.iter().enumerate() {
                     let expected = usize::from(i < 4 && j < 4);
-                    assert_eq!(counts[j][i], expected, "pixel ({i}, {j})");
+                    assert_eq!(count, expected, "pixel ({i}, {j})");
                 }
             }
         }

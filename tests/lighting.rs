@@ -130,13 +130,13 @@ fn samples_per_pixel_change_colour_only_and_do_not_depend_on_threads() {
     let size = ["--width", "96", "--height", "54"];
     let one = render(
         dir.path(),
-        &lit,
+        lit,
         "one.exr",
         &[&size[..], &["--spp", "1"]].concat(),
     );
     let many = render(
         dir.path(),
-        &lit,
+        lit,
         "many.exr",
         &[&size[..], &["--spp", "9", "--threads", "1"]].concat(),
     );
@@ -153,7 +153,7 @@ fn samples_per_pixel_change_colour_only_and_do_not_depend_on_threads() {
     );
     render(
         dir.path(),
-        &lit,
+        lit,
         "seven.exr",
         &[&size[..], &["--spp", "9", "--threads", "7"]].concat(),
     );
@@ -204,7 +204,7 @@ fn a_texture_is_mapped_through_the_obj_uvs() {
             if !(inside(tx) && inside(ty)) {
                 continue;
             }
-            let cream = ((tx / 8.0) as usize + (ty / 8.0) as usize) % 2 == 0;
+            let cream = ((tx / 8.0) as usize + (ty / 8.0) as usize).is_multiple_of(2);
             let expected = linear(if cream { 230.0 } else { 40.0 });
             assert!(
                 (f64::from(r[k]) - expected).abs() < 1e-5,

@@ -142,7 +142,7 @@ impl Bounds {
         }
     }
 
-    fn to_local(&self, t: &InstanceTransform) -> Self {
+    fn to_local(self, t: &InstanceTransform) -> Self {
         Self {
             planes: self.planes.map(|p| p.to_local(t)),
             mass: self.mass.to_local(t),
@@ -323,7 +323,7 @@ impl Packet {
         for (k, (i, j)) in tile.pixels().enumerate() {
             self.directions[k] = camera.pixel_ray_direction(i, j);
         }
-        let rays = tile.len();
+        let rays = tile.pixel_count();
         self.best[..rays].fill(None);
         self.best_t[..rays].fill(f64::INFINITY);
         self.nearest_t = f64::INFINITY;
@@ -333,7 +333,7 @@ impl Packet {
     }
 
     fn len(&self) -> usize {
-        self.tile.len()
+        self.tile.pixel_count()
     }
 
     /// Index of pixel `(i, j)` in the packet.
@@ -489,7 +489,7 @@ impl Accel {
     /// by row), tracing packets of up to `PACKET × PACKET` rays together. Equal to
     /// [`Accel::intersect`] on each ray.
     pub fn intersect_primary(&self, camera: &Camera, tile: Tile) -> Vec<Option<Hit>> {
-        let mut hits = vec![None; tile.len()];
+        let mut hits = vec![None; tile.pixel_count()];
         let width = (tile.x1 - tile.x0) as usize;
         let mut scratch = Box::new(Scratch {
             packet: Packet::new(),
@@ -584,7 +584,7 @@ fn test_triangle(
         entry,
     } = triangle;
     let vertices = &blas.triangles[slot];
-    let pixels = if leaf_pixels.len() == 1 {
+    let pixels = if leaf_pixels.pixel_count() == 1 {
         leaf_pixels
     } else {
         let Some(pixels) = bounds.covered_pixels(&vertices.map(|v| v.as_dvec3()), leaf_pixels)

@@ -70,13 +70,18 @@ fn append(wide: &mut CwBvh, root_slot: usize, subtree: CwBvh) {
     // A subtree's children are never its root, so local index k ≥ 1 lands at node_offset + k.
     let node_offset = wide.nodes.len() as u32 - 1;
     let primitive_offset = wide.primitive_indices.len() as u32;
-    let shifted = |node: &CwBvhNode| CwBvhNode {
-        child_base_idx: node.child_base_idx + node_offset,
-        primitive_base_idx: node.primitive_base_idx + primitive_offset,
-        ..*node
-    };
-    wide.nodes[root_slot] = shifted(&subtree.nodes[0]);
-    wide.nodes.extend(subtree.nodes[1..].iter().map(shifted));
+    for (k, node) in subtree.nodes.iter().enumerate() {
+        let shifted = CwBvhNode {
+            child_base_idx: node.child_base_idx + node_offset,
+            primitive_base_idx: node.primitive_base_idx + primitive_offset,
+            ..*node
+        };
+        if k == 0 {
+            wide.nodes[root_slot] = shifted;
+        } else {
+            wide.nodes.push(shifted);
+        }
+    }
     wide.primitive_indices.extend(subtree.primitive_indices);
 }
 

@@ -62,8 +62,11 @@ impl Track {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Animation {
     pub camera: Option<Track>,
-    pub instances: Vec<(usize, Track)>,
+    pub instances: InstanceTracks,
 }
+
+/// The tracks of the instances that move, each with its instance index.
+pub type InstanceTracks = Vec<(usize, Track)>;
 
 impl Animation {
     pub fn is_empty(&self) -> bool {

@@ -33,7 +33,7 @@ mod spec;
 use crate::camera::Camera;
 use crate::lighting::Lighting;
 use crate::transform::InstanceTransform;
-pub use animation::{Animation, Key, Track};
+pub use animation::{Animation, InstanceTracks, Key, Track};
 use glam::{DVec3, Vec3};
 pub use material::{Material, Surface, Texture};
 use std::f64::consts::FRAC_PI_2;

@@ -1,8 +1,8 @@
 //! The TOML scene format (see the module docs of `scene`) and its validation into a [`Scene`].
 
 use super::{
-    builtin, framing_camera, obj, world_bounds, Animation, Instance, Key, Material, Mesh, Scene,
-    SceneError, Texture, Track, MAX_COORDINATE,
+    builtin, framing_camera, obj, world_bounds, Animation, Instance, InstanceTracks, Key, Material,
+    Mesh, Scene, SceneError, Texture, Track, MAX_COORDINATE,
 };
 use crate::camera::{look_at_orientation, Camera, LookAtError};
 use crate::lighting::{Environment, Light, Lighting};
@@ -856,7 +856,7 @@ fn instances(
     cx: &mut Context,
     specs: Vec<InstanceSpec>,
     meshes: &[Mesh],
-) -> Result<(Vec<Instance>, Vec<(usize, Track)>), SceneError> {
+) -> Result<(Vec<Instance>, InstanceTracks), SceneError> {
     let index: HashMap<&str, usize> = meshes
         .iter()
         .enumerate()
