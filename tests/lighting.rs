@@ -237,3 +237,27 @@ fn a_missing_texture_is_a_warning() {
         "{stderr}"
     );
 }
+
+/// An MTL value out of range is a warning naming the file, the material and the key; the default
+/// takes its place and the render goes on.
+#[test]
+fn an_out_of_range_material_value_is_a_warning_naming_its_key() {
+    let dir = tempfile::tempdir().unwrap();
+    fs::write(
+        dir.path().join("m.mtl"),
+        "newmtl odd\nKd nan 0 0\nKs -1 0 0\nNs -3\nd 1.5\n",
+    )
+    .unwrap();
+    fs::write(
+        dir.path().join("m.obj"),
+        "mtllib m.mtl\nusemtl odd\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    )
+    .unwrap();
+    let stderr = quatrace_ok(dir.path(), &["render", "m.obj", "-o", "m.exr", "-q"]);
+    for key in ["Kd [NaN", "Ks [-1.0", "Ns -3.0", "d 1.5"] {
+        assert!(
+            stderr.contains(&format!("m.obj: mesh 'm': material 'odd': {key}")),
+            "{key}: {stderr}"
+        );
+    }
+}

@@ -126,42 +126,72 @@ pub fn load(path: &Path, name: &str, warnings: &mut Vec<String>) -> Result<Mesh,
 }
 
 /// A tobj material as ours; its `map_Kd` (a PNG, relative to the OBJ) is loaded, or left out with
-/// a warning if it cannot be.
+/// a warning if it cannot be. A value out of range (a negative or non-finite colour, `Ns` < 0, `d`
+/// outside [0, 1]) is replaced by the default, with a warning naming its key.
 fn material(m: &tobj::Material, obj: &Path, name: &str, warnings: &mut Vec<String>) -> Material {
     let defaults = Material::default();
-    let finite = |v: Option<[f32; 3]>| {
-        v.map(Vec3::from)
-            .filter(|v| v.is_finite() && v.min_element() >= 0.0)
-    };
+    let context = format!("{}: mesh '{name}': material '{}'", obj.display(), m.name);
+    let colour = |v: &[f32; 3]| v.iter().all(|c| c.is_finite() && *c >= 0.0);
     let diffuse_texture = m.diffuse_texture.as_ref().and_then(|file| {
         let texture_path = obj.parent().unwrap_or(Path::new(".")).join(file);
         Texture::load_png(&texture_path)
             .map_err(|e| {
                 warnings.push(format!(
-                    "{}: mesh '{name}': material '{}': texture {} left out ({e})",
-                    obj.display(),
-                    m.name,
+                    "{context}: texture {} left out ({e})",
                     texture_path.display()
                 ))
             })
             .ok()
             .map(Arc::new)
     });
+    let mut check = |key: &str, value: Option<[f32; 3]>, default: Vec3| {
+        checked(value, colour, key, &context, warnings).map_or(default, Vec3::from)
+    };
+    let diffuse = check("Kd", m.diffuse, defaults.diffuse);
+    let specular = check("Ks", m.specular, defaults.specular);
+    let emission = check("Ke", m.emissive, defaults.emission);
+    let shininess = checked(
+        m.shininess,
+        |s| s.is_finite() && *s >= 0.0,
+        "Ns",
+        &context,
+        warnings,
+    );
+    let opacity = checked(
+        m.dissolve,
+        |d| (0.0..=1.0).contains(d),
+        "d",
+        &context,
+        warnings,
+    );
     Material {
-        diffuse: finite(m.diffuse).unwrap_or(defaults.diffuse),
-        specular: finite(m.specular).unwrap_or(defaults.specular),
-        shininess: m
-            .shininess
-            .filter(|s| s.is_finite() && *s >= 0.0)
-            .unwrap_or(defaults.shininess),
-        emission: finite(m.emissive).unwrap_or(defaults.emission),
-        opacity: m
-            .dissolve
-            .filter(|d| (0.0..=1.0).contains(d))
-            .unwrap_or(defaults.opacity),
+        diffuse,
+        specular,
+        shininess: shininess.unwrap_or(defaults.shininess),
+        emission,
+        opacity: opacity.unwrap_or(defaults.opacity),
         illumination: m.illumination_model.unwrap_or(defaults.illumination),
         diffuse_texture,
     }
+}
+
+/// An MTL value that passes `valid`; one that does not is dropped (the caller's default takes its
+/// place) with a warning naming `key`.
+fn checked<T: std::fmt::Debug>(
+    value: Option<T>,
+    valid: impl Fn(&T) -> bool,
+    key: &str,
+    context: &str,
+    warnings: &mut Vec<String>,
+) -> Option<T> {
+    let value = value?;
+    if valid(&value) {
+        return Some(value);
+    }
+    warnings.push(format!(
+        "{context}: {key} {value:?} is out of range; the default is used"
+    ));
+    None
 }
 
 /// Validates a loaded mesh: not empty, finite coordinates within range, indices in range.
