@@ -400,9 +400,16 @@ impl Blas {
         );
     }
 
-    /// Whether any triangle is hit in instance space with `t` in `[NEAR_MASS, t_max]`: stops at
-    /// the first one found (any-hit traversal, for shadow rays).
-    fn any_hit(&self, ray: &PreparedRay, t_max: f32, stack: &mut TraversalStack) -> bool {
+    /// Any-hit traversal in instance space: `blocks(primitive, t)` is asked of the triangles hit
+    /// with `t` in `[NEAR_MASS, t_max]`, in traversal order, until one answers yes; whether one
+    /// did.
+    fn any_hit(
+        &self,
+        ray: &PreparedRay,
+        t_max: f32,
+        stack: &mut TraversalStack,
+        blocks: &mut impl FnMut(u32, f32) -> bool,
+    ) -> bool {
         let mut box_ray = ray.ray;
         box_ray.tmax = t_max;
         let oct = octant_inv4(box_ray.direction);
@@ -414,7 +421,9 @@ impl Blas {
             until_found(&found, &box_ray, oct),
             |slot| {
                 if !found.get() {
-                    found.set(ray.intersect(&self.triangles[slot], t_max).is_some());
+                    if let Some((t, _)) = ray.intersect(&self.triangles[slot], t_max) {
+                        found.set(blocks(self.triangle_ids[slot], t));
+                    }
                 }
             },
         );
@@ -573,6 +582,18 @@ impl Accel {
     /// Whether anything lies on the world ray with `t` in `[NEAR_MASS, t_max]` (any-hit traversal:
     /// the first hit found ends the search).
     pub fn occluded(&self, world: &WorldRay, t_max: f32) -> bool {
+        self.blocked(world, t_max, |_, _, _| true)
+    }
+
+    /// Any-hit traversal along the world ray: `blocks(instance, primitive, t)` is asked of the
+    /// triangles hit with `t` in `[NEAR_MASS, t_max]`, in traversal order (not by distance),
+    /// until one answers yes; whether one did.
+    pub fn blocked(
+        &self,
+        world: &WorldRay,
+        t_max: f32,
+        mut blocks: impl FnMut(u32, u32, f32) -> bool,
+    ) -> bool {
         let mut box_ray = PreparedRay::new(world.origin, world.direction).ray;
         box_ray.tmax = t_max;
         let oct = octant_inv4(box_ray.direction);
@@ -585,9 +606,16 @@ impl Accel {
             until_found(&found, &box_ray, oct),
             |slot| {
                 if !found.get() {
-                    let entry = &self.instances[self.tlas.primitive_indices[slot] as usize];
+                    let instance = self.tlas.primitive_indices[slot];
+                    let entry = &self.instances[instance as usize];
                     let local = entry.local_ray(world);
-                    found.set(self.blases[entry.blas].any_hit(&local, t_max, &mut blas_stack));
+                    let mut in_instance = |primitive, t| blocks(instance, primitive, t);
+                    found.set(self.blases[entry.blas].any_hit(
+                        &local,
+                        t_max,
+                        &mut blas_stack,
+                        &mut in_instance,
+                    ));
                 }
             },
         );

@@ -74,7 +74,10 @@ pub const MAX_BOUNCES: u32 = 4;
 const SURFACE_OFFSET: f64 = 1e-6;
 
 /// See-through surfaces a shadow ray passes at most; behind more, the light counts as blocked.
-const MAX_SHADOW_LAYERS: u32 = 16;
+const MAX_SHADOW_LAYERS: usize = 16;
+
+/// Two hits of one instance this close (relative to the distance) are one surface crossing.
+const SAME_CROSSING: f32 = 1e-5;
 
 /// Sample `s` of `n` of pixel `(i, j)`: stratified over a ⌈√n⌉ × ⌈√n⌉ grid, jittered in its cell
 /// by a hash of the pixel and the sample (never by a thread's state); one sample is the centre.
@@ -322,9 +325,11 @@ impl<'a> Tracer<'a> {
 
     /// The share of light that reaches along `shadow` up to `t_max`: 1 if nothing is in between,
     /// the product of `1 − d` over the see-through surfaces it crosses, 0 if it meets an opaque
-    /// one (or more than [`MAX_SHADOW_LAYERS`]). Without see-through materials, one any-hit
-    /// traversal answers it.
-    fn transmittance(&self, mut shadow: WorldRay, mut t_max: f32) -> f32 {
+    /// one (or more than [`MAX_SHADOW_LAYERS`] see-through ones). One any-hit traversal answers
+    /// it, stopping at the first opaque hit; the see-through hits are gathered on the way, and a
+    /// crossing that two triangles of one instance report (a ray through their shared edge) counts
+    /// once.
+    fn transmittance(&self, shadow: WorldRay, t_max: f32) -> f32 {
         if !self.see_through {
             return if self.accel.occluded(&shadow, t_max) {
                 0.0
@@ -332,32 +337,50 @@ impl<'a> Tracer<'a> {
                 1.0
             };
         }
-        let mut transmitted = 1.0;
-        for _ in 0..MAX_SHADOW_LAYERS {
-            let Some(hit) = self.accel.intersect(&shadow).filter(|h| h.t <= t_max) else {
-                return transmitted;
-            };
-            let instance = &self.scene.instances[hit.instance as usize];
-            let surface = &self.scene.meshes[instance.mesh].surface;
-            let opacity = surface
-                .material(hit.primitive as usize)
-                .map_or(1.0, |m| m.opacity);
-            transmitted *= 1.0 - opacity;
-            if transmitted <= 0.0 {
-                return 0.0;
-            }
-            let point = shadow.origin + hit.mass * shadow.direction;
-            let normal = self.shader.world_normal(hit.instance, hit.normal);
-            let ahead = if normal.dot(shadow.direction) > 0.0 {
-                normal
-            } else {
-                -normal
-            };
-            shadow.origin = point + off_surface(point, ahead);
-            t_max -= hit.t;
+        let mut crossed = [(0.0f32, 0u32, 0.0f32); MAX_SHADOW_LAYERS];
+        let mut count = 0;
+        let blocked = self
+            .accel
+            .blocked(&shadow, t_max, |instance, primitive, t| {
+                let opacity = self.opacity(instance, primitive);
+                if opacity >= 1.0 || count == MAX_SHADOW_LAYERS {
+                    return true;
+                }
+                crossed[count] = (t, instance, opacity);
+                count += 1;
+                false
+            });
+        if blocked {
+            return 0.0;
         }
-        0.0
+        share_through(&mut crossed[..count])
     }
+
+    /// The `d` of the material of triangle `primitive` of `instance` (1 without a material).
+    fn opacity(&self, instance: u32, primitive: u32) -> f32 {
+        let mesh = &self.scene.meshes[self.scene.instances[instance as usize].mesh];
+        mesh.surface
+            .material(primitive as usize)
+            .map_or(1.0, |m| m.opacity)
+    }
+}
+
+/// The share of light through the see-through hits `(t, instance, d)` of one shadow ray: the
+/// product of `1 − d`, hits of one instance at the same distance (within [`SAME_CROSSING`])
+/// counting once. Sorted by instance and distance first, so the traversal order does not matter.
+fn share_through(crossed: &mut [(f32, u32, f32)]) -> f32 {
+    crossed.sort_by(|a, b| a.1.cmp(&b.1).then(a.0.total_cmp(&b.0)));
+    let mut transmitted = 1.0;
+    for (k, &(t, instance, opacity)) in crossed.iter().enumerate() {
+        let repeat = k > 0 && {
+            let (t0, instance0, _) = crossed[k - 1];
+            instance == instance0 && t - t0 <= SAME_CROSSING * t0
+        };
+        if !repeat {
+            transmitted *= 1.0 - opacity;
+        }
+    }
+    transmitted
 }
 
 /// How far a secondary ray from `point` starts off the surface, towards the unit `side`.
@@ -397,6 +420,20 @@ mod tests {
             assert_eq!(pixel_sample(7, 2, s, n), (x, y));
         }
         assert_ne!(pixel_sample(7, 2, 1, n), pixel_sample(8, 2, 1, n));
+    }
+
+    #[test]
+    fn a_crossing_reported_twice_by_one_instance_counts_once() {
+        // Out of order, as any-hit traversal finds them: instance 2 twice at the same distance
+        // (a shared edge), instance 3 at that distance too, instance 2 again farther on.
+        let mut crossed = [
+            (2.0, 2, 0.5),
+            (1.0, 2, 0.5),
+            (1.0, 3, 0.5),
+            (1.0 + 1e-6, 2, 0.5),
+        ];
+        assert_eq!(share_through(&mut crossed), 0.125);
+        assert_eq!(share_through(&mut []), 1.0);
     }
 
     #[test]
