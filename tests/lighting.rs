@@ -261,3 +261,37 @@ fn an_out_of_range_material_value_is_a_warning_naming_its_key() {
         );
     }
 }
+
+/// A PNG whose header claims 60000 × 60000 texels (a few hundred bytes on disk) is refused before
+/// anything that size is allocated: an error naming the scene's field when a mesh's `texture`, a
+/// warning when an MTL's `map_Kd`.
+#[test]
+fn an_absurdly_large_texture_is_refused_by_its_header() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = fs::File::create(dir.path().join("huge.png")).unwrap();
+    let mut encoder = png::Encoder::new(file, 60000, 60000);
+    encoder.set_color(png::ColorType::Rgb);
+    let mut writer = encoder.write_header().unwrap();
+    // An empty zlib stream for image data: readers learn the size from the header alone.
+    let empty_zlib = [0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01];
+    writer.write_chunk(png::chunk::IDAT, &empty_zlib).unwrap();
+    drop(writer);
+    let toml = "[[mesh]]\nname = \"p\"\nbuiltin = \"plane\"\ntexture = \"huge.png\"\n\
+        [[instance]]\nmesh = \"p\"\n";
+    fs::write(dir.path().join("s.toml"), toml).unwrap();
+    let out = quatrace(dir.path(), &["render", "s.toml", "-o", "o.exr", "-q"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("s.toml: mesh[0].texture") && stderr.contains("60000 × 60000 texels"),
+        "{stderr}"
+    );
+    fs::write(dir.path().join("m.mtl"), "newmtl t\nmap_Kd huge.png\n").unwrap();
+    fs::write(
+        dir.path().join("m.obj"),
+        "mtllib m.mtl\nusemtl t\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n",
+    )
+    .unwrap();
+    let stderr = quatrace_ok(dir.path(), &["render", "m.obj", "-o", "m.exr", "-q"]);
+    assert!(stderr.contains("60000 × 60000 texels"), "{stderr}");
+}

@@ -99,6 +99,10 @@ pub struct Texture {
     texels: Vec<Vec3>,
 }
 
+/// Texels a texture may have (16384 × 8192, 1.5 GiB once decoded to linear RGB): a larger PNG is
+/// refused before its pixels are allocated.
+pub const MAX_TEXELS: u64 = 1 << 27;
+
 /// The linear value of an 8-bit sRGB code.
 fn linear_from_srgb8(code: u8) -> f32 {
     let c = f32::from(code) / 255.0;
@@ -135,12 +139,20 @@ impl Texture {
         Self::new(16, 16, texels).expect("16 × 16 texels")
     }
 
-    /// Reads an 8-bit sRGB PNG (grey, grey + alpha, RGB or RGBA; alpha is ignored).
+    /// Reads an 8-bit sRGB PNG (grey, grey + alpha, RGB or RGBA; alpha is ignored) of at most
+    /// [`MAX_TEXELS`] texels.
     pub fn load_png(path: &Path) -> Result<Self, String> {
         let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
         let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
         decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
         let mut reader = decoder.read_info().map_err(|e| e.to_string())?;
+        let (width, height) = (reader.info().width, reader.info().height);
+        if u64::from(width) * u64::from(height) > MAX_TEXELS {
+            return Err(format!(
+                "the image is {width} × {height} texels, more than the {MAX_TEXELS} \
+                 (16384 × 8192) a texture may have"
+            ));
+        }
         let size = reader
             .output_buffer_size()
             .ok_or("the image is too large")?;
