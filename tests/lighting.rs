@@ -295,3 +295,44 @@ fn an_absurdly_large_texture_is_refused_by_its_header() {
     let stderr = quatrace_ok(dir.path(), &["render", "m.obj", "-o", "m.exr", "-q"]);
     assert!(stderr.contains("60000 × 60000 texels"), "{stderr}");
 }
+
+/// Materials naming the same `map_Kd` share one loaded texture (and a missing one is one warning).
+#[test]
+fn a_texture_named_by_several_materials_is_loaded_once() {
+    let dir = tempfile::tempdir().unwrap();
+    fs::copy(
+        scenes_dir().join("meshes/checker.png"),
+        dir.path().join("c.png"),
+    )
+    .unwrap();
+    fs::write(
+        dir.path().join("m.mtl"),
+        "newmtl a\nmap_Kd c.png\nnewmtl b\nKd 1 0 0\nmap_Kd c.png\n\
+         newmtl x\nmap_Kd gone.png\nnewmtl y\nmap_Kd gone.png\n",
+    )
+    .unwrap();
+    fs::write(
+        dir.path().join("m.obj"),
+        "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n\
+         usemtl a\nf 1/1 2/2 3/3\nusemtl b\nf 1/1 3/3 2/2\n\
+         usemtl x\nf 1/1 2/2 3/3\nusemtl y\nf 1/1 3/3 2/2\n",
+    )
+    .unwrap();
+    let scene = Scene::load(&dir.path().join("m.obj")).unwrap();
+    // In the MTL's order: a, b, x, y.
+    let textures: Vec<_> = scene.meshes[0]
+        .surface
+        .materials
+        .iter()
+        .map(|m| m.diffuse_texture.clone())
+        .collect();
+    let (a, b) = (textures[0].as_ref().unwrap(), textures[1].as_ref().unwrap());
+    assert!(std::sync::Arc::ptr_eq(a, b));
+    assert!(textures[2].is_none() && textures[3].is_none());
+    let warnings: Vec<_> = scene
+        .warnings
+        .iter()
+        .filter(|w| w.contains("gone.png"))
+        .collect();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}

@@ -2,7 +2,8 @@
 
 use super::{plain_obj, Material, Mesh, SceneError, Surface, Texture, MAX_COORDINATE};
 use glam::{Vec2, Vec3};
-use std::path::Path;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// tobj's options: triangulate polygons, keep OBJ face order, drop points and lines.
@@ -46,10 +47,13 @@ pub fn load(path: &Path, name: &str, warnings: &mut Vec<String>) -> Result<Mesh,
     let (models, materials) =
         tobj::load_obj(path, &LOAD_OPTIONS).map_err(|e| obj_error(path, e))?;
     let materials = match materials {
-        Ok(materials) => materials
-            .iter()
-            .map(|m| material(m, path, name, warnings))
-            .collect(),
+        Ok(materials) => {
+            let mut textures = HashMap::new();
+            materials
+                .iter()
+                .map(|m| material(m, path, name, &mut textures, warnings))
+                .collect()
+        }
         Err(e) => {
             warnings.push(format!(
                 "{}: mesh '{name}': its materials could not be loaded ({e}); it is drawn grey",
@@ -125,24 +129,35 @@ pub fn load(path: &Path, name: &str, warnings: &mut Vec<String>) -> Result<Mesh,
     })
 }
 
-/// A tobj material as ours; its `map_Kd` (a PNG, relative to the OBJ) is loaded, or left out with
-/// a warning if it cannot be. A value out of range (a negative or non-finite colour, `Ns` < 0, `d`
+/// A tobj material as ours; its `map_Kd` (a PNG, relative to the OBJ) is loaded once for all the
+/// materials that name it (`textures`), or left out with a warning if it cannot be. A value out of range (a negative or non-finite colour, `Ns` < 0, `d`
 /// outside [0, 1]) is replaced by the default, with a warning naming its key.
-fn material(m: &tobj::Material, obj: &Path, name: &str, warnings: &mut Vec<String>) -> Material {
+fn material(
+    m: &tobj::Material,
+    obj: &Path,
+    name: &str,
+    textures: &mut HashMap<PathBuf, Option<Arc<Texture>>>,
+    warnings: &mut Vec<String>,
+) -> Material {
     let defaults = Material::default();
     let context = format!("{}: mesh '{name}': material '{}'", obj.display(), m.name);
     let colour = |v: &[f32; 3]| v.iter().all(|c| c.is_finite() && *c >= 0.0);
     let diffuse_texture = m.diffuse_texture.as_ref().and_then(|file| {
         let texture_path = obj.parent().unwrap_or(Path::new(".")).join(file);
-        Texture::load_png(&texture_path)
-            .map_err(|e| {
-                warnings.push(format!(
-                    "{context}: texture {} left out ({e})",
-                    texture_path.display()
-                ))
-            })
-            .ok()
-            .map(Arc::new)
+        let loaded = textures
+            .entry(texture_path)
+            .or_insert_with_key(|texture_path| {
+                Texture::load_png(texture_path)
+                    .map_err(|e| {
+                        warnings.push(format!(
+                            "{context}: texture {} left out ({e})",
+                            texture_path.display()
+                        ))
+                    })
+                    .ok()
+                    .map(Arc::new)
+            });
+        loaded.clone()
     });
     let mut check = |key: &str, value: Option<[f32; 3]>, default: Vec3| {
         checked(value, colour, key, &context, warnings).map_or(default, Vec3::from)
