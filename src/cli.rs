@@ -46,8 +46,10 @@ enum Command {
     ///
     /// Vertices become mass-points q(N,−θ/2)(P−E)q(N,−θ/2); triangles are clipped at mass 1e-4
     /// (the ray tracer's near plane), pixel centres follow the top-left fill rule, the smaller
-    /// mass wins, and Z = m/sinθ. With no arguments: the default scene to out/raster.exr and
-    /// out/raster.png. In --stats, build_ms is 0 (no BVH) and trace_ms equals raster_ms.
+    /// mass wins, and Z = m/sinθ. Colour is headlight shading: the scene's lights, mirrors,
+    /// textures and --spp are the ray tracer's (render). With no arguments: the default scene to
+    /// out/raster.exr and out/raster.png. In --stats, build_ms is 0 (no BVH) and trace_ms equals
+    /// raster_ms.
     #[command(after_long_help = CONVENTIONS)]
     Raster(OutputArgs),
 
@@ -575,6 +577,14 @@ fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
         rasterize: method == Method::Rasterize,
     };
     let (mut scene, load_ms) = load(&args.input, paths)?;
+    let lighting = &scene.lighting;
+    let shaded_by_render = lighting.is_lit() || lighting.samples_per_pixel > 1;
+    if method == Method::Rasterize && shaded_by_render && !args.input.quiet {
+        eprintln!(
+            "note: the rasterizer shades with the headlight; this scene's lights, mirrors and \
+             samples per pixel are render's"
+        );
+    }
     match args.frames {
         None => render_frame(args, method, &scene, &outputs, load_ms),
         Some((first, last)) => (first..=last).try_for_each(|frame| {

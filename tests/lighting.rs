@@ -336,3 +336,23 @@ fn a_texture_named_by_several_materials_is_loaded_once() {
         .collect();
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
+
+/// `raster` says, once, that a lit scene's lights, mirrors and samples are the ray tracer's; an
+/// unlit scene, or `-q`, gets no note.
+#[test]
+fn raster_notes_that_lights_are_the_ray_tracers() {
+    let dir = tempfile::tempdir().unwrap();
+    let size = ["--width", "32", "--height", "16"];
+    let note = "note: the rasterizer shades with the headlight";
+    let lit = scenes_dir().join("materials.toml");
+    let unlit = scenes_dir().join("watertight.toml");
+    for (scene, quiet, expected) in [(&lit, false, 1), (&lit, true, 0), (&unlit, false, 0)] {
+        let mut args = vec!["raster", scene.to_str().unwrap(), "-o", "r.exr"];
+        args.extend_from_slice(&size);
+        if quiet {
+            args.push("-q");
+        }
+        let stderr = quatrace_ok(dir.path(), &args);
+        assert_eq!(stderr.matches(note).count(), expected, "{args:?}: {stderr}");
+    }
+}
