@@ -33,6 +33,7 @@ use triangle::PreparedRay;
 
 /// BVH build quality: a trade of build time against trace time (both measured by `quatrace bench`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum BvhQuality {
     /// obvhs's `very_fast_build` PLOC (smallest search radius) without its reinsertion pass (which
     /// made packets no faster), collapsed to 8-wide by opening the largest child (one linear pass).
@@ -41,6 +42,16 @@ pub enum BvhQuality {
     /// obvhs's `medium_build` PLOC (wider search, more reinsertion), collapsed to 8-wide by obvhs's
     /// surface-area-optimal conversion.
     High,
+}
+
+impl std::fmt::Display for BvhQuality {
+    /// The name `--bvh` takes.
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Fast => "fast",
+            Self::High => "high",
+        })
+    }
 }
 
 impl BvhQuality {

@@ -7,6 +7,7 @@ use crate::depth_check::{
     compare, write_diff_exr, write_heatmap, Comparison, DEFAULT_COVERAGE_TOL, DEFAULT_REL_TOL,
 };
 use crate::film::Film;
+use crate::lighting::Lighting;
 use crate::memory;
 use crate::raster::rasterize;
 use crate::render::render;
@@ -141,11 +142,22 @@ struct SceneArgs {
     #[arg(long, value_name = "GiB", value_parser = positive)]
     memory_limit: Option<f64>,
 
-    /// BVH build quality for the ray tracer: fast builds about twice as quickly; high traces primary
-    /// rays no quicker on the benchmark scenes (measure yours with `quatrace bench --bvh`). The
-    /// image is the same either way.
-    #[arg(long, value_enum, default_value_t = BvhQuality::Fast)]
-    bvh: BvhQuality,
+    /// BVH build quality for the ray tracer [default: fast when only the pixel-centre camera rays
+    /// are traced, high when the scene has lights or an environment, or more than one sample per
+    /// pixel]. Fast builds about twice as quickly and traces camera rays (coherent packets) as fast
+    /// as high; high traces shadow rays, bounces and extra samples (one by one) about 1.2–1.7×
+    /// faster. The image is the same either way.
+    #[arg(long, value_enum)]
+    bvh: Option<BvhQuality>,
+}
+
+/// The BVH quality to build for `scene`: the user's, else [`SceneArgs::bvh`]'s default.
+fn bvh_quality(input: &SceneArgs, scene: &Scene) -> BvhQuality {
+    input.bvh.unwrap_or(if scene.lighting.traces_single_rays() {
+        BvhQuality::High
+    } else {
+        BvhQuality::Fast
+    })
 }
 
 #[derive(Debug, clap::Args)]
@@ -177,8 +189,8 @@ struct OutputArgs {
     depth_png: Option<PathBuf>,
 
     /// Write statistics as JSON: triangles, instances, width, height, build_ms, trace_ms,
-    /// mrays_per_s (and load_ms, write_ms, mesh_triangles, covered_pixels, bvh_bytes; raster_ms
-    /// for raster).
+    /// mrays_per_s (and load_ms, write_ms, mesh_triangles, covered_pixels, bvh_bytes; bvh, the
+    /// quality built, for render; raster_ms for raster).
     #[arg(long, value_name = "FILE.json")]
     stats: Option<PathBuf>,
 }
@@ -494,6 +506,8 @@ fn load(input: &SceneArgs, paths: memory::Paths) -> Result<(Scene, f64)> {
 /// An image made by one method, with its timings.
 struct Image {
     film: Film,
+    /// The BVH quality built (ray tracer only).
+    bvh: Option<BvhQuality>,
     build_ms: f64,
     trace_ms: f64,
     bvh_bytes: usize,
@@ -514,7 +528,8 @@ fn make_image(scene: &Scene, method: Method, input: &SceneArgs) -> Image {
     match method {
         Method::RayTrace => {
             let start = Instant::now();
-            let accel = Accel::build(scene, input.bvh.settings());
+            let bvh = bvh_quality(input, scene);
+            let accel = Accel::build(scene, bvh.settings());
             let build_ms = milliseconds(start);
             for warning in accel.warnings(scene) {
                 eprintln!("warning: {warning}");
@@ -525,6 +540,7 @@ fn make_image(scene: &Scene, method: Method, input: &SceneArgs) -> Image {
             progress.finish_and_clear();
             Image {
                 film,
+                bvh: Some(bvh),
                 build_ms,
                 trace_ms: milliseconds(start),
                 bvh_bytes: accel.memory_bytes(),
@@ -537,6 +553,7 @@ fn make_image(scene: &Scene, method: Method, input: &SceneArgs) -> Image {
             progress.finish_and_clear();
             Image {
                 film,
+                bvh: None,
                 build_ms: 0.0,
                 trace_ms: milliseconds(start),
                 bvh_bytes: 0,
@@ -561,6 +578,8 @@ struct Stats {
     write_ms: f64,
     mrays_per_s: f64,
     covered_pixels: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    bvh: Option<BvhQuality>,
     bvh_bytes: usize,
 }
 
@@ -577,9 +596,7 @@ fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
         rasterize: method == Method::Rasterize,
     };
     let (mut scene, load_ms) = load(&args.input, paths)?;
-    let lighting = &scene.lighting;
-    let shaded_by_render = lighting.is_lit() || lighting.samples_per_pixel > 1;
-    if method == Method::Rasterize && shaded_by_render && !args.input.quiet {
+    if method == Method::Rasterize && scene.lighting.traces_single_rays() && !args.input.quiet {
         eprintln!(
             "note: the rasterizer shades with the headlight; this scene's lights, mirrors and \
              samples per pixel are render's"
@@ -639,13 +656,17 @@ fn render_frame(
         write_ms,
         mrays_per_s: camera_rays / (image.trace_ms * 1e3).max(1e-9),
         covered_pixels,
+        bvh: image.bvh,
         bvh_bytes: image.bvh_bytes,
     };
     if !args.input.quiet {
         let work = match method {
             Method::RayTrace => format!(
-                "BVH build {:.0} ms, trace {:.0} ms ({:.2} Mrays/s)",
-                stats.build_ms, stats.trace_ms, stats.mrays_per_s
+                "BVH build {:.0} ms ({}), trace {:.0} ms ({:.2} Mrays/s)",
+                stats.build_ms,
+                stats.bvh.unwrap_or_default(),
+                stats.trace_ms,
+                stats.mrays_per_s
             ),
             Method::Rasterize => format!(
                 "raster {:.0} ms ({:.2} Mtris/s)",
@@ -709,7 +730,9 @@ fn run_check(args: &CheckArgs) -> Result<()> {
         ray_trace: true,
         rasterize: true,
     };
-    let (scene, _) = load(&args.input, both)?;
+    let (mut scene, _) = load(&args.input, both)?;
+    // Only depths are compared: the lights and samples of colour would be wasted work.
+    scene.lighting = Lighting::default();
     let ray = make_image(&scene, Method::RayTrace, &args.input);
     let raster = make_image(&scene, Method::Rasterize, &args.input);
     let comparison = compare(&ray.film, &raster.film);

@@ -65,6 +65,12 @@ impl Lighting {
     pub fn is_lit(&self) -> bool {
         !self.lights.is_empty() || self.environment.is_some()
     }
+
+    /// Whether colour needs rays beyond the pixel-centre camera rays that are traced as packets
+    /// (shadow rays, bounces, more samples per pixel): those are traced one by one.
+    pub fn traces_single_rays(&self) -> bool {
+        self.is_lit() || self.samples_per_pixel > 1
+    }
 }
 
 /// Mirror bounces followed at most.
@@ -369,7 +375,11 @@ impl<'a> Tracer<'a> {
 /// product of `1 − d`, hits of one instance at the same distance (within [`SAME_CROSSING`])
 /// counting once. Sorted by instance and distance first, so the traversal order does not matter.
 fn share_through(crossed: &mut [(f32, u32, f32)]) -> f32 {
-    crossed.sort_by(|a, b| a.1.cmp(&b.1).then(a.0.total_cmp(&b.0)));
+    crossed.sort_by(|a, b| {
+        (a.1.cmp(&b.1))
+            .then(a.0.total_cmp(&b.0))
+            .then(a.2.total_cmp(&b.2))
+    });
     let mut transmitted = 1.0;
     for (k, &(t, instance, opacity)) in crossed.iter().enumerate() {
         let repeat = k > 0 && {

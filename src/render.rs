@@ -14,8 +14,9 @@ use indicatif::ProgressBar;
 pub fn render(scene: &Scene, accel: &Accel, progress: &ProgressBar) -> Film {
     let camera = &scene.camera;
     let shader = Shader::new(scene);
-    let lighting = &scene.lighting;
-    let tracer = (lighting.is_lit() || lighting.samples_per_pixel > 1)
+    let tracer = scene
+        .lighting
+        .traces_single_rays()
         .then(|| Tracer::new(scene, accel, &shader));
     Film::from_tiles(camera.width, camera.height, progress, |tile| {
         tile.pixels()

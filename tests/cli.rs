@@ -164,6 +164,36 @@ fn stats_json_has_the_documented_keys() {
     assert_eq!(stats["instances"], 4);
 }
 
+/// Without `--bvh`, a scene traced by camera packets only gets the fast BVH and one whose colour
+/// needs single rays (lights, or more samples) the high one; `--bvh` overrides; the image is the
+/// same whichever is built.
+#[test]
+fn the_bvh_quality_follows_the_rays_traced() {
+    let dir = tempfile::tempdir().unwrap();
+    let unlit = scenes_dir().join("obj_mesh.toml");
+    let unlit = unlit.to_str().unwrap();
+    let bvh_of = |name: &str, args: &[&str]| {
+        let json = format!("{name}.json");
+        let exr = format!("{name}.exr");
+        let size = ["--width", "48", "--height", "32", "-q"];
+        let mut all = vec!["render", "-o", &exr, "--stats", &json];
+        all.extend_from_slice(&size);
+        all.extend_from_slice(args);
+        quatrace_ok(dir.path(), &all);
+        let stats = assert_stats_keys(&dir.path().join(&json), STATS_KEYS);
+        (
+            stats["bvh"].as_str().unwrap().to_string(),
+            read_exr(&dir.path().join(&exr)),
+        )
+    };
+    assert_eq!(bvh_of("unlit", &[unlit]).0, "fast");
+    assert_eq!(bvh_of("samples", &[unlit, "--spp", "4"]).0, "high");
+    let (default_lit, lit) = bvh_of("lit", &[]);
+    let (forced, lit_fast) = bvh_of("lit_fast", &["--bvh", "fast"]);
+    assert_eq!((default_lit.as_str(), forced.as_str()), ("high", "fast"));
+    assert!(lit.channels == lit_fast.channels && lit.ids == lit_fast.ids);
+}
+
 #[test]
 fn every_scene_renders_and_sees_something() {
     let dir = tempfile::tempdir().unwrap();
