@@ -340,17 +340,18 @@ fn usage(message: String) -> anyhow::Error {
     UsageError(message).into()
 }
 
-/// Refuses an output that would land in a missing directory, on a directory, or on the input.
+/// Refuses an output that would land under a file, on a directory, or on the input. Missing
+/// directories are fine: they are made when the output is written.
 fn check_output_path(out: &Path, scene: Option<&Path>) -> Result<()> {
-    let dir = match out.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    if !dir.is_dir() {
+    let existing = out
+        .ancestors()
+        .skip(1)
+        .find(|a| a.as_os_str().is_empty() || a.exists());
+    if let Some(file) = existing.filter(|a| !a.as_os_str().is_empty() && !a.is_dir()) {
         return Err(usage(format!(
-            "{}: the output directory {} does not exist",
+            "{}: {} is not a directory",
             out.display(),
-            dir.display()
+            file.display()
         )));
     }
     if out.is_dir() {
@@ -412,7 +413,7 @@ impl Outputs {
     }
 }
 
-/// `-o` omitted: `out/NAME.exr` and `out/NAME.png` (creating `out/`).
+/// `-o` omitted: `out/NAME.exr` and `out/NAME.png` (`out/` is made when they are written).
 fn resolve_outputs(args: &OutputArgs, default_name: &str) -> Result<Outputs> {
     let outputs = match &args.output {
         Some(exr) => Outputs {
@@ -421,20 +422,16 @@ fn resolve_outputs(args: &OutputArgs, default_name: &str) -> Result<Outputs> {
             depth_png: args.depth_png.clone(),
             stats: args.stats.clone(),
         },
-        None => {
-            std::fs::create_dir_all("out")
-                .context("cannot create the default output directory out/")?;
-            Outputs {
-                exr: PathBuf::from(format!("out/{default_name}.exr")),
-                png: Some(
-                    args.png
-                        .clone()
-                        .unwrap_or_else(|| format!("out/{default_name}.png").into()),
-                ),
-                depth_png: args.depth_png.clone(),
-                stats: args.stats.clone(),
-            }
-        }
+        None => Outputs {
+            exr: PathBuf::from(format!("out/{default_name}.exr")),
+            png: Some(
+                args.png
+                    .clone()
+                    .unwrap_or_else(|| format!("out/{default_name}.png").into()),
+            ),
+            depth_png: args.depth_png.clone(),
+            stats: args.stats.clone(),
+        },
     };
     check_output_paths(
         [

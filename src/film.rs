@@ -528,10 +528,15 @@ pub fn discard_unfinished_outputs() -> MutexGuard<'static, Vec<PathBuf>> {
     files
 }
 
-/// Runs `write` on a temporary file beside `path`, then renames it to `path`; on failure the
-/// temporary file is removed and `path` is left as it was. The temporary file is registered for
-/// [`discard_unfinished_outputs`] until it is renamed or removed.
+/// Runs `write` on a temporary file beside `path` (creating missing directories first), then
+/// renames it to `path`; on failure the temporary file is removed and `path` is left as it was.
+/// The temporary file is registered for [`discard_unfinished_outputs`] until it is renamed or
+/// removed.
 pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create the output directory {}", dir.display()))?;
+    }
     let tmp = temporary_path(path);
     unfinished().push(tmp.clone());
     let written = write(&tmp).and_then(|()| Ok(fs::File::open(&tmp)?.sync_all()?));
@@ -558,6 +563,14 @@ fn temporary_path(path: &Path) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn missing_directories_are_made_for_an_output() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("new/deeper/out.json");
+        write_atomically(&target, |tmp| Ok(fs::write(tmp, b"{}")?)).unwrap();
+        assert_eq!(fs::read(&target).unwrap(), b"{}");
+    }
 
     #[test]
     fn failed_write_leaves_previous_file_intact() {

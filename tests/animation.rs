@@ -15,20 +15,29 @@ fn camera_pose(path: &std::path::Path) -> (Vec<f64>, Vec<f64>) {
 
 #[test]
 fn frames_render_numbered_files_and_frame_n_matches_them() {
+    // As the issue writes it, in a directory without `out/`, which is made.
     let dir = tempfile::tempdir().unwrap();
     let scene = scenes_dir().join("orbit.toml");
     let scene = scene.to_str().unwrap();
-    let mut args = vec!["render", scene, "-o", "anim.exr", "--png", "anim.png", "-q"];
+    let mut args = vec![
+        "render",
+        scene,
+        "-o",
+        "out/anim.exr",
+        "--png",
+        "out/anim.png",
+        "-q",
+    ];
     args.extend(SIZE);
     args.extend(["--frames", "0..3"]);
     quatrace_ok(dir.path(), &args);
     let frames: Vec<Vec<u8>> = (0..=3)
         .map(|f| {
-            assert!(dir.path().join(format!("anim_{f:04}.png")).is_file());
-            fs::read(dir.path().join(format!("anim_{f:04}.exr"))).unwrap()
+            assert!(dir.path().join(format!("out/anim_{f:04}.png")).is_file());
+            fs::read(dir.path().join(format!("out/anim_{f:04}.exr"))).unwrap()
         })
         .collect();
-    assert!(!dir.path().join("anim.exr").exists());
+    assert!(!dir.path().join("out/anim.exr").exists());
     for pair in frames.windows(2) {
         assert_ne!(pair[0], pair[1], "the camera moves from frame to frame");
     }
@@ -39,9 +48,9 @@ fn frames_render_numbered_files_and_frame_n_matches_them() {
 
     // Frame 2 is a key; frame 1 lies halfway between the keys at 0 and 2: the position is their
     // mean and the rotation the slerp midpoint, i.e. the normalised sum of the two unit keys.
-    let (key0, q0) = camera_pose(&dir.path().join("anim_0000.exr"));
-    let (key2, q2) = camera_pose(&dir.path().join("anim_0002.exr"));
-    let (mid, q1) = camera_pose(&dir.path().join("anim_0001.exr"));
+    let (key0, q0) = camera_pose(&dir.path().join("out/anim_0000.exr"));
+    let (key2, q2) = camera_pose(&dir.path().join("out/anim_0002.exr"));
+    let (mid, q1) = camera_pose(&dir.path().join("out/anim_0001.exr"));
     assert_eq!(key2, [4.25, 3.2, 7.361216]);
     for k in 0..3 {
         assert!(

@@ -141,13 +141,13 @@ fn bad_flags_are_usage_errors() {
         "--coverage-tol",
     );
     assert_usage_error(
-        &["depth-check", "s.toml", "--heatmap", "no/such/dir/h.png"],
-        "does not exist",
+        &["depth-check", "s.toml", "--heatmap", "s.toml/dir/h.png"],
+        "s.toml is not a directory",
     );
     assert_usage_error(&["raster", "s.toml", "-o", "s.toml"], "overwrite the input");
     assert_usage_error(
-        &["render", "s.toml", "-o", "missing/dir/out.exr"],
-        "does not exist",
+        &["render", "s.toml", "-o", "s.toml/out.exr"],
+        "s.toml is not a directory",
     );
     assert_usage_error(&["render", "s.toml", "-o", "s.toml"], "overwrite the input");
     assert_usage_error(
