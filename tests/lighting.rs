@@ -217,20 +217,25 @@ fn a_texture_is_mapped_through_the_obj_uvs() {
     assert!(checked[0] > 1000 && checked[1] > 1000, "{checked:?}");
 }
 
+/// One triangle with UVs in material `t`.
+const ONE_TEXTURED_TRIANGLE: &str =
+    "usemtl t\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n";
+
+/// Writes `dir/m.mtl` and `dir/m.obj`, whose `body` follows its `mtllib m.mtl` line.
+fn write_mesh(dir: &Path, mtl: &str, body: &str) {
+    fs::write(dir.join("m.mtl"), mtl).unwrap();
+    fs::write(dir.join("m.obj"), format!("mtllib m.mtl\n{body}")).unwrap();
+}
+
 /// A missing texture is a warning naming it; the surface keeps its `Kd`.
 #[test]
 fn a_missing_texture_is_a_warning() {
     let dir = tempfile::tempdir().unwrap();
-    fs::write(
-        dir.path().join("m.mtl"),
+    write_mesh(
+        dir.path(),
         "newmtl t\nKd 1 0 0\nmap_Kd nowhere.png\n",
-    )
-    .unwrap();
-    fs::write(
-        dir.path().join("m.obj"),
-        "mtllib m.mtl\nusemtl t\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n",
-    )
-    .unwrap();
+        ONE_TEXTURED_TRIANGLE,
+    );
     let stderr = quatrace_ok(dir.path(), &["render", "m.obj", "-o", "m.exr", "-q"]);
     assert!(
         stderr.contains("warning: ") && stderr.contains("nowhere.png"),
@@ -243,16 +248,11 @@ fn a_missing_texture_is_a_warning() {
 #[test]
 fn an_out_of_range_material_value_is_a_warning_naming_its_key() {
     let dir = tempfile::tempdir().unwrap();
-    fs::write(
-        dir.path().join("m.mtl"),
+    write_mesh(
+        dir.path(),
         "newmtl odd\nKd nan 0 0\nKs -1 0 0\nNs -3\nd 1.5\n",
-    )
-    .unwrap();
-    fs::write(
-        dir.path().join("m.obj"),
-        "mtllib m.mtl\nusemtl odd\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
-    )
-    .unwrap();
+        "usemtl odd\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    );
     let stderr = quatrace_ok(dir.path(), &["render", "m.obj", "-o", "m.exr", "-q"]);
     for key in ["Kd [NaN", "Ks [-1.0", "Ns -3.0", "d 1.5"] {
         assert!(
@@ -286,12 +286,11 @@ fn an_absurdly_large_texture_is_refused_by_its_header() {
         stderr.contains("s.toml: mesh[0].texture") && stderr.contains("60000 × 60000 texels"),
         "{stderr}"
     );
-    fs::write(dir.path().join("m.mtl"), "newmtl t\nmap_Kd huge.png\n").unwrap();
-    fs::write(
-        dir.path().join("m.obj"),
-        "mtllib m.mtl\nusemtl t\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n",
-    )
-    .unwrap();
+    write_mesh(
+        dir.path(),
+        "newmtl t\nmap_Kd huge.png\n",
+        ONE_TEXTURED_TRIANGLE,
+    );
     let stderr = quatrace_ok(dir.path(), &["render", "m.obj", "-o", "m.exr", "-q"]);
     assert!(stderr.contains("60000 × 60000 texels"), "{stderr}");
 }
@@ -305,19 +304,14 @@ fn a_texture_named_by_several_materials_is_loaded_once() {
         dir.path().join("c.png"),
     )
     .unwrap();
-    fs::write(
-        dir.path().join("m.mtl"),
+    write_mesh(
+        dir.path(),
         "newmtl a\nmap_Kd c.png\nnewmtl b\nKd 1 0 0\nmap_Kd c.png\n\
          newmtl x\nmap_Kd gone.png\nnewmtl y\nmap_Kd gone.png\n",
-    )
-    .unwrap();
-    fs::write(
-        dir.path().join("m.obj"),
-        "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n\
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n\
          usemtl a\nf 1/1 2/2 3/3\nusemtl b\nf 1/1 3/3 2/2\n\
          usemtl x\nf 1/1 2/2 3/3\nusemtl y\nf 1/1 3/3 2/2\n",
-    )
-    .unwrap();
+    );
     let scene = Scene::load(&dir.path().join("m.obj")).unwrap();
     // In the MTL's order: a, b, x, y.
     let textures: Vec<_> = scene.meshes[0]
