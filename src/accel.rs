@@ -97,7 +97,7 @@ pub struct BuildSettings {
 pub const SECONDARY_NEAR: f64 = 1e-4;
 
 /// The closest hit of a ray.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Hit {
     /// Index of the instance in the scene's instance order.
     pub instance: u32,

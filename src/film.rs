@@ -107,119 +107,117 @@ pub fn tiles(width: u32, height: u32) -> Vec<Tile> {
         .collect()
 }
 
-/// A run of consecutive pixels of every computed channel of a film (the others are empty slices),
-/// written one [`Sample`] at a time.
-struct Pixels<'a> {
+/// One plane of a film, shared by the tiles that write disjoint pixels of it in place (empty,
+/// `len == 0`, for a channel that is not computed).
+struct Plane<T> {
+    start: *mut T,
     len: usize,
-    r: &'a mut [f32],
-    g: &'a mut [f32],
-    b: &'a mut [f32],
-    a: &'a mut [f32],
-    z: &'a mut [f32],
-    normal: [&'a mut [f32]; 3],
-    instance_id: &'a mut [u32],
-    primitive_id: &'a mut [u32],
-    distance: &'a mut [f32],
 }
 
-/// The first `n` values of a channel and the rest (an empty channel splits into two empty ones).
-fn split<T>(channel: &mut [T], n: usize) -> (&mut [T], &mut [T]) {
-    let n = n.min(channel.len());
-    channel.split_at_mut(n)
-}
+impl<T: Copy> Plane<T> {
+    fn of(values: &mut [T]) -> Self {
+        Self {
+            start: values.as_mut_ptr(),
+            len: values.len(),
+        }
+    }
 
-/// Sets value `k` of a channel that was computed.
-fn put<T>(channel: &mut [T], k: usize, value: T) {
-    if let Some(slot) = channel.get_mut(k) {
-        *slot = value;
+    /// Sets values `k..k + n` to `value` if the plane was computed.
+    ///
+    /// # Safety
+    /// No other thread accesses these values meanwhile, and the plane's film outlives the call.
+    unsafe fn fill(&self, k: usize, n: usize, value: T) {
+        if k + n <= self.len {
+            // SAFETY: in bounds, and exclusive by the caller's contract.
+            unsafe { std::slice::from_raw_parts_mut(self.start.add(k), n).fill(value) }
+        }
     }
 }
 
-impl<'a> Pixels<'a> {
-    fn of(film: &'a mut Film) -> Self {
+/// Every plane of a film, written in place by [`TileWriter`]s of disjoint tiles.
+struct Planes {
+    width: usize,
+    r: Plane<f32>,
+    g: Plane<f32>,
+    b: Plane<f32>,
+    a: Plane<f32>,
+    z: Plane<f32>,
+    normal: [Plane<f32>; 3],
+    instance_id: Plane<u32>,
+    primitive_id: Plane<u32>,
+    distance: Plane<f32>,
+}
+
+// SAFETY: the planes are only written through `TileWriter`s, one per tile of a set of disjoint
+// tiles (`Film::from_tiles`), each of which writes only its own tile's pixels.
+unsafe impl Sync for Planes {}
+
+impl Planes {
+    fn of(film: &mut Film) -> Self {
         let [nx, ny, nz] = &mut film.normal;
         Self {
-            len: film.width as usize * film.height as usize,
-            r: &mut film.r,
-            g: &mut film.g,
-            b: &mut film.b,
-            a: &mut film.a,
-            z: &mut film.z,
-            normal: [nx, ny, nz],
-            instance_id: &mut film.instance_id,
-            primitive_id: &mut film.primitive_id,
-            distance: &mut film.distance,
+            width: film.width as usize,
+            r: Plane::of(&mut film.r),
+            g: Plane::of(&mut film.g),
+            b: Plane::of(&mut film.b),
+            a: Plane::of(&mut film.a),
+            z: Plane::of(&mut film.z),
+            normal: [Plane::of(nx), Plane::of(ny), Plane::of(nz)],
+            instance_id: Plane::of(&mut film.instance_id),
+            primitive_id: Plane::of(&mut film.primitive_id),
+            distance: Plane::of(&mut film.distance),
         }
     }
+}
 
-    /// The first `n` pixels and the rest.
-    fn split_at(self, n: usize) -> (Self, Self) {
-        let [nx, ny, nz] = self.normal;
-        let (r, r2) = split(self.r, n);
-        let (g, g2) = split(self.g, n);
-        let (b, b2) = split(self.b, n);
-        let (a, a2) = split(self.a, n);
-        let (z, z2) = split(self.z, n);
-        let (nx, nx2) = split(nx, n);
-        let (ny, ny2) = split(ny, n);
-        let (nz, nz2) = split(nz, n);
-        let (instance_id, instance_id2) = split(self.instance_id, n);
-        let (primitive_id, primitive_id2) = split(self.primitive_id, n);
-        let (distance, distance2) = split(self.distance, n);
-        let n = n.min(self.len);
-        (
-            Self {
-                len: n,
-                r,
-                g,
-                b,
-                a,
-                z,
-                normal: [nx, ny, nz],
-                instance_id,
-                primitive_id,
-                distance,
+/// Writes the pixels of one tile straight into the film's planes (only the computed ones).
+pub struct TileWriter<'a> {
+    tile: Tile,
+    planes: &'a Planes,
+}
+
+impl TileWriter<'_> {
+    /// Sets pixel `(i, j)`, which must lie in the writer's tile.
+    pub fn set(&mut self, i: u32, j: u32, sample: &Sample) {
+        self.fill(
+            Tile {
+                x0: i,
+                y0: j,
+                x1: i + 1,
+                y1: j + 1,
             },
-            Self {
-                len: self.len - n,
-                r: r2,
-                g: g2,
-                b: b2,
-                a: a2,
-                z: z2,
-                normal: [nx2, ny2, nz2],
-                instance_id: instance_id2,
-                primitive_id: primitive_id2,
-                distance: distance2,
-            },
-        )
+            sample,
+        );
     }
 
-    /// Consecutive runs of `n` pixels (the last may be shorter).
-    fn chunks(mut self, n: usize) -> Vec<Self> {
-        let mut chunks = Vec::new();
-        while self.len > n {
-            let (head, tail) = self.split_at(n);
-            chunks.push(head);
-            self = tail;
-        }
-        chunks.push(self);
-        chunks
-    }
-
-    fn set(&mut self, k: usize, sample: &Sample) {
+    /// Sets every pixel of `pixels`, which must lie in the writer's tile, to `sample`.
+    pub fn fill(&mut self, pixels: Tile, sample: &Sample) {
+        let t = self.tile;
+        assert!(
+            t.x0 <= pixels.x0 && pixels.x1 <= t.x1 && t.y0 <= pixels.y0 && pixels.y1 <= t.y1,
+            "pixels {pixels:?} outside {t:?}"
+        );
+        let p = self.planes;
+        let n = (pixels.x1 - pixels.x0) as usize;
         let [r, g, b] = sample.rgb;
-        put(self.r, k, r);
-        put(self.g, k, g);
-        put(self.b, k, b);
-        put(self.a, k, sample.alpha);
-        put(self.z, k, sample.depth);
-        for (channel, value) in self.normal.iter_mut().zip(sample.normal) {
-            put(channel, k, value);
+        for j in pixels.y0..pixels.y1 {
+            let k = j as usize * p.width + pixels.x0 as usize;
+            // SAFETY: the pixels lie in this writer's tile, which no other writer shares
+            // (`Film::from_tiles`), and the film outlives the writer.
+            unsafe {
+                p.r.fill(k, n, r);
+                p.g.fill(k, n, g);
+                p.b.fill(k, n, b);
+                p.a.fill(k, n, sample.alpha);
+                p.z.fill(k, n, sample.depth);
+                for (plane, value) in p.normal.iter().zip(sample.normal) {
+                    plane.fill(k, n, value);
+                }
+                p.instance_id.fill(k, n, sample.instance);
+                p.primitive_id.fill(k, n, sample.primitive);
+                p.distance.fill(k, n, sample.distance);
+            }
         }
-        put(self.instance_id, k, sample.instance);
-        put(self.primitive_id, k, sample.primitive);
-        put(self.distance, k, sample.distance);
     }
 }
 
@@ -250,56 +248,45 @@ impl Film {
         }
     }
 
-    /// Renders tile by tile in parallel: `render_tile` returns a tile's pixels row by row, of
-    /// which `channels` are kept. The result does not depend on the thread count. `progress`
-    /// advances once per tile.
+    /// Renders tile by tile in parallel: `render_tile(tile, writer)` sets every pixel of its tile
+    /// through `writer`, straight into the film's planes (allocated once, untouched until then so
+    /// that their pages are first touched by the threads that fill them), of which only
+    /// `channels` exist. The result does not depend on the thread count. `progress` advances once
+    /// per tile.
     pub fn from_tiles(
         width: u32,
         height: u32,
         channels: ChannelSet,
         progress: &indicatif::ProgressBar,
-        render_tile: impl Fn(Tile) -> Vec<Sample> + Sync,
+        render_tile: impl Fn(Tile, &mut TileWriter) + Sync,
     ) -> Self {
         use rayon::prelude::*;
         let tiles = tiles(width, height);
         progress.set_length(tiles.len() as u64);
         let mut film = Self::zeroed(width, height, channels);
-        // Bands (rows of tiles) own disjoint runs of the channels; the tiles of a band are
-        // rendered in parallel too, each into a small buffer that is then copied into its band.
-        let tiles_across = width.div_ceil(TILE) as usize;
-        let bands = Pixels::of(&mut film).chunks(TILE as usize * width as usize);
-        bands
-            .into_par_iter()
-            .zip(tiles.par_chunks(tiles_across))
-            .for_each(|(mut band, band_tiles)| {
-                let rendered: Vec<Vec<Sample>> = band_tiles
-                    .par_iter()
-                    .map(|&tile| {
-                        let samples = render_tile(tile);
-                        debug_assert_eq!(samples.len(), tile.pixel_count());
-                        progress.inc(1);
-                        samples
-                    })
-                    .collect();
-                let y0 = band_tiles[0].y0;
-                for (tile, samples) in band_tiles.iter().zip(rendered) {
-                    for ((i, j), sample) in tile.pixels().zip(&samples) {
-                        band.set((j - y0) as usize * width as usize + i as usize, sample);
-                    }
-                }
-            });
+        let planes = Planes::of(&mut film);
+        tiles.par_iter().for_each(|&tile| {
+            render_tile(
+                tile,
+                &mut TileWriter {
+                    tile,
+                    planes: &planes,
+                },
+            );
+            progress.inc(1);
+        });
         film
     }
 
     /// A film of the given size with every channel, from its pixels in row-major order.
     pub fn from_samples(width: u32, height: u32, samples: &[Sample]) -> Self {
         assert_eq!(samples.len(), width as usize * height as usize);
-        let mut film = Self::zeroed(width, height, ChannelSet::ALL);
-        let mut pixels = Pixels::of(&mut film);
-        for (k, sample) in samples.iter().enumerate() {
-            pixels.set(k, sample);
-        }
-        film
+        let progress = indicatif::ProgressBar::hidden();
+        Self::from_tiles(width, height, ChannelSet::ALL, &progress, |tile, writer| {
+            for (i, j) in tile.pixels() {
+                writer.set(i, j, &samples[(j * width + i) as usize]);
+            }
+        })
     }
 
     /// Number of pixels whose ray hit a surface, from the first computed channel that tells

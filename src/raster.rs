@@ -5,7 +5,7 @@
 //! `d = m/sinθ`, the same quantity the ray tracer writes as `t/sinθ` (docs/math.md).
 
 use crate::camera::Camera;
-use crate::film::{ChannelSet, Film, Sample, Tile, TILE};
+use crate::film::{ChannelSet, Film, Sample, Tile, TileWriter, TILE};
 use crate::quat::MassPoint;
 use crate::render::Shader;
 use crate::scene::Scene;
@@ -314,10 +314,16 @@ pub fn rasterize(scene: &Scene, progress: &ProgressBar, channels: ChannelSet) ->
     let bins = bin(&pieces, camera.width, camera.height);
     let tiles_across = camera.width.div_ceil(TILE) as usize;
     let shader = Shader::new(scene, channels);
-    Film::from_tiles(camera.width, camera.height, channels, progress, |tile| {
-        let bin = &bins[(tile.y0 / TILE) as usize * tiles_across + (tile.x0 / TILE) as usize];
-        rasterize_tile(&shader, camera, &pieces, bin, tile)
-    })
+    Film::from_tiles(
+        camera.width,
+        camera.height,
+        channels,
+        progress,
+        |tile, writer| {
+            let bin = &bins[(tile.y0 / TILE) as usize * tiles_across + (tile.x0 / TILE) as usize];
+            rasterize_tile(&shader, camera, &pieces, bin, tile, writer);
+        },
+    )
 }
 
 /// The triangles overlapping each tile, row-major over tiles.
@@ -347,7 +353,8 @@ fn rasterize_tile(
     pieces: &[Vec<ScreenTriangle>],
     bin: &[TriangleRef],
     tile: Tile,
-) -> Vec<Sample> {
+    writer: &mut TileWriter,
+) {
     let tile_width = (tile.x1 - tile.x0) as usize;
     let mut nearest: Vec<Option<Fragment>> = vec![None; tile.pixel_count()];
     for reference in bin {
@@ -396,24 +403,22 @@ fn rasterize_tile(
             }
         }
     }
-    tile.pixels()
-        .zip(nearest)
-        .map(|((i, j), fragment)| {
-            fragment.map_or(Sample::MISS, |f| {
-                shader.shade(
-                    f.instance,
-                    f.primitive,
-                    || {
-                        shader
-                            .mesh_of(f.instance)
-                            .triangle_normal(f.primitive as usize)
-                    },
-                    camera.pixel_ray_direction(i, j),
-                    f.mass,
-                )
-            })
-        })
-        .collect()
+    for ((i, j), fragment) in tile.pixels().zip(nearest) {
+        let sample = fragment.map_or(Sample::MISS, |f| {
+            shader.shade(
+                f.instance,
+                f.primitive,
+                || {
+                    shader
+                        .mesh_of(f.instance)
+                        .triangle_normal(f.primitive as usize)
+                },
+                camera.pixel_ray_direction(i, j),
+                f.mass,
+            )
+        });
+        writer.set(i, j, &sample);
+    }
 }
 
 #[cfg(test)]

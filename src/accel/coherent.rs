@@ -11,6 +11,7 @@ use crate::film::Tile;
 use crate::transform::InstanceTransform;
 use glam::{DVec2, DVec3};
 use obvhs::cwbvh::{node::CwBvhNode, CwBvh};
+use std::cell::RefCell;
 
 /// Pixels on a side of a packet (a render tile is split into packets).
 pub const PACKET: u32 = 16;
@@ -277,12 +278,13 @@ impl ChildrenInView {
 /// Rays in a packet at most.
 const MAX_RAYS: usize = (PACKET * PACKET) as usize;
 
-/// The rays of one packet: its pixel block, their world directions and current closest hits.
+/// The rays of one packet: its pixel block and their current closest hits.
 struct Packet {
     tile: Tile,
-    origin: DVec3,
-    directions: [DVec3; MAX_RAYS],
-    best: [Option<Hit>; MAX_RAYS],
+    /// Each ray's closest hit so far, valid where `has_hit` is set (the rest keep stale values:
+    /// nothing is cleared but the flags).
+    best: [Hit; MAX_RAYS],
+    has_hit: [bool; MAX_RAYS],
     /// `best`'s box culling distances ([`Hit::box_t_max`]) in `f64`, infinite for a ray without a
     /// hit.
     best_t: [f64; MAX_RAYS],
@@ -310,9 +312,8 @@ impl Packet {
     fn new() -> Self {
         Self {
             tile: Tile::default(),
-            origin: DVec3::ZERO,
-            directions: [DVec3::ZERO; MAX_RAYS],
-            best: [None; MAX_RAYS],
+            best: [Hit::default(); MAX_RAYS],
+            has_hit: [false; MAX_RAYS],
             best_t: [f64::INFINITY; MAX_RAYS],
             nearest_t: f64::INFINITY,
             farthest_t: f64::INFINITY,
@@ -322,14 +323,10 @@ impl Packet {
     }
 
     /// Starts the packet of the camera rays through the pixel centres of `tile`.
-    fn reset(&mut self, camera: &Camera, tile: Tile) {
+    fn reset(&mut self, tile: Tile) {
         self.tile = tile;
-        self.origin = camera.position;
-        for (k, (i, j)) in tile.pixels().enumerate() {
-            self.directions[k] = camera.pixel_ray_direction(i, j);
-        }
         let rays = tile.pixel_count();
-        self.best[..rays].fill(None);
+        self.has_hit[..rays].fill(false);
         self.best_t[..rays].fill(f64::INFINITY);
         self.nearest_t = f64::INFINITY;
         self.farthest_t = f64::INFINITY;
@@ -341,6 +338,11 @@ impl Packet {
         self.tile.pixel_count()
     }
 
+    /// Ray `k`'s closest hit.
+    fn hit(&self, k: usize) -> Option<&Hit> {
+        self.has_hit[k].then(|| &self.best[k])
+    }
+
     /// Index of pixel `(i, j)` in the packet.
     fn index(&self, i: u32, j: u32) -> usize {
         (j - self.tile.y0) as usize * (self.tile.x1 - self.tile.x0) as usize
@@ -349,9 +351,10 @@ impl Packet {
 
     /// Makes `hit` ray `k`'s closest hit if it comes before the current one.
     fn offer(&mut self, k: usize, hit: Hit) {
-        if self.best[k].is_none_or(|b| hit.is_before(&b)) {
+        if !self.has_hit[k] || hit.is_before(&self.best[k]) {
             let previous = self.best_t[k];
-            self.best[k] = Some(hit);
+            self.best[k] = hit;
+            self.has_hit[k] = true;
             self.best_t[k] = f64::from(hit.box_t_max());
             self.nearest_t = self.nearest_t.min(self.best_t[k]);
             if previous == f64::INFINITY {
@@ -489,34 +492,63 @@ fn traverse(
     }
 }
 
+/// The closest hits of one packet's rays, given by [`Accel::trace_primary`].
+pub struct PacketHits<'a> {
+    packet: &'a Packet,
+}
+
+impl PacketHits<'_> {
+    /// The packet's pixels.
+    pub fn tile(&self) -> Tile {
+        self.packet.tile
+    }
+
+    /// Whether any ray hit something.
+    pub fn any(&self) -> bool {
+        self.packet.misses < self.packet.len()
+    }
+
+    /// Each pixel `(i, j)` of the packet, row by row, with its ray's closest hit.
+    pub fn iter(&self) -> impl Iterator<Item = (u32, u32, Option<&Hit>)> {
+        let packet = self.packet;
+        (packet.tile.pixels().enumerate()).map(|(k, (i, j))| (i, j, packet.hit(k)))
+    }
+}
+
+thread_local! {
+    /// Each worker thread's [`Scratch`], made on its first packet.
+    static SCRATCH: RefCell<Option<Box<Scratch>>> = const { RefCell::new(None) };
+}
+
 impl Accel {
-    /// The closest hits of the camera's primary rays through the centres of `tile`'s pixels (row
-    /// by row), tracing packets of up to `PACKET × PACKET` rays together. Equal to
-    /// [`Accel::intersect`] on each ray.
-    pub fn intersect_primary(&self, camera: &Camera, tile: Tile) -> Vec<Option<Hit>> {
-        let mut hits = vec![None; tile.pixel_count()];
-        let width = (tile.x1 - tile.x0) as usize;
-        let mut scratch = Box::new(Scratch {
-            packet: Packet::new(),
-            local_rays: LocalRays::new(),
-            tlas_stack: Vec::new(),
-            blas_stack: Vec::new(),
-        });
-        for py in (tile.y0..tile.y1).step_by(PACKET as usize) {
-            for px in (tile.x0..tile.x1).step_by(PACKET as usize) {
-                let block = Tile {
-                    x0: px,
-                    y0: py,
-                    x1: (px + PACKET).min(tile.x1),
-                    y1: (py + PACKET).min(tile.y1),
-                };
-                self.trace_packet(camera, block, &mut scratch);
-                for ((i, j), hit) in block.pixels().zip(&scratch.packet.best) {
-                    hits[(j - tile.y0) as usize * width + (i - tile.x0) as usize] = *hit;
+    /// Calls `each` with the closest hits of the camera's primary rays through the centres of the
+    /// pixels of `tile`, one [`PacketHits`] per packet of up to `PACKET × PACKET` rays traced
+    /// together. Each hit equals [`Accel::intersect`] on its ray.
+    pub fn trace_primary(&self, camera: &Camera, tile: Tile, mut each: impl FnMut(PacketHits)) {
+        SCRATCH.with_borrow_mut(|scratch| {
+            let scratch = scratch.get_or_insert_with(|| {
+                Box::new(Scratch {
+                    packet: Packet::new(),
+                    local_rays: LocalRays::new(),
+                    tlas_stack: Vec::new(),
+                    blas_stack: Vec::new(),
+                })
+            });
+            for py in (tile.y0..tile.y1).step_by(PACKET as usize) {
+                for px in (tile.x0..tile.x1).step_by(PACKET as usize) {
+                    let block = Tile {
+                        x0: px,
+                        y0: py,
+                        x1: (px + PACKET).min(tile.x1),
+                        y1: (py + PACKET).min(tile.y1),
+                    };
+                    self.trace_packet(camera, block, scratch);
+                    each(PacketHits {
+                        packet: &scratch.packet,
+                    });
                 }
             }
-        }
-        hits
+        })
     }
 
     fn trace_packet(&self, camera: &Camera, block: Tile, scratch: &mut Scratch) {
@@ -526,7 +558,7 @@ impl Accel {
             tlas_stack,
             blas_stack,
         } = scratch;
-        packet.reset(camera, block);
+        packet.reset(block);
         let bounds = Bounds::new(camera, block);
         traverse(
             &self.tlas,
@@ -553,7 +585,7 @@ impl Accel {
                                     instance,
                                     entry,
                                 };
-                                test_triangle(triangle, &local, pixels, packet, local_rays);
+                                test_triangle(camera, triangle, &local, pixels, packet, local_rays);
                             }
                             packet.refresh_farthest_t();
                         },
@@ -576,6 +608,7 @@ struct TriangleRef<'a> {
 /// pixel centres lie in its projected bounding box (the triangle's own box is skipped when the leaf
 /// covers a single pixel).
 fn test_triangle(
+    camera: &Camera,
     triangle: TriangleRef,
     bounds: &Bounds,
     leaf_pixels: Tile,
@@ -602,12 +635,12 @@ fn test_triangle(
         let k = packet.index(i, j);
         let ray = local_rays.get(k, || {
             entry.local_ray(&WorldRay {
-                origin: packet.origin,
-                direction: packet.directions[k],
+                origin: camera.position,
+                direction: camera.pixel_ray_direction(i, j),
                 near: bounds.near,
             })
         });
-        let t_max = packet.best[k].map_or(f32::INFINITY, |h| h.triangle_t_max());
+        let t_max = packet.hit(k).map_or(f32::INFINITY, Hit::triangle_t_max);
         if let Some(hit) = blas.hit(ray, vertices, slot, instance, t_max) {
             packet.offer(k, hit);
         }

@@ -460,12 +460,24 @@ fn packets_equal_single_rays_on_every_scene() {
         let camera = &scene.camera;
         let mut compared = 0;
         for tile in crate::film::tiles(camera.width, camera.height) {
-            let packets = accel.intersect_primary(camera, tile);
-            for ((i, j), packet_hit) in tile.pixels().zip(packets) {
-                let ray = WorldRay::from_camera(camera, camera.pixel_ray_direction(i, j));
-                assert_eq!(packet_hit, accel.intersect(&ray), "pixel ({i}, {j})");
-                compared += usize::from(packet_hit.is_some());
-            }
+            let mut pixels = Vec::new();
+            accel.trace_primary(camera, tile, |hits| {
+                let mut any = false;
+                for (i, j, packet_hit) in hits.iter() {
+                    let ray = WorldRay::from_camera(camera, camera.pixel_ray_direction(i, j));
+                    assert_eq!(
+                        packet_hit.copied(),
+                        accel.intersect(&ray),
+                        "pixel ({i}, {j})"
+                    );
+                    compared += usize::from(packet_hit.is_some());
+                    any |= packet_hit.is_some();
+                    pixels.push((i, j));
+                }
+                assert_eq!(hits.any(), any);
+            });
+            pixels.sort_by_key(|&(i, j)| (j, i));
+            assert!(pixels.into_iter().eq(tile.pixels()), "each pixel once");
         }
         assert!(compared > 0);
     }
