@@ -225,7 +225,8 @@ struct OutputArgs {
 
     /// Write statistics as JSON: triangles, instances, width, height, build_ms, trace_ms,
     /// mrays_per_s (and load_ms, write_ms, mesh_triangles, covered_pixels, bvh_bytes,
-    /// memory_estimate_mib, peak_rss_mib; bvh, the quality built, for render; raster_ms for
+    /// memory_estimate_mib, peak_rss_mib, kernel: the instruction set the kernels ran with, x86-64-v3 or
+    /// baseline, see QUATRACE_KERNEL in the README; bvh, the quality built, for render; raster_ms for
     /// raster).
     #[arg(long, value_name = "FILE.json")]
     stats: Option<PathBuf>,
@@ -678,6 +679,8 @@ struct Stats {
     /// process so far (VmHWM), in MiB.
     memory_estimate_mib: f64,
     peak_rss_mib: f64,
+    /// The instruction set the trace and raster kernels ran with ([`crate::cpu::Kernel`]).
+    kernel: &'static str,
 }
 
 /// `render` and `raster`: load, make the image, write it, report.
@@ -777,6 +780,7 @@ impl ImageJob<'_> {
             bvh_bytes: image.bvh_bytes,
             memory_estimate_mib: self.memory_estimate_mib,
             peak_rss_mib: crate::bench::peak_rss_mib(),
+            kernel: crate::cpu::Kernel::detected().name(),
         };
         if !args.input.quiet {
             let work = match method {

@@ -122,6 +122,18 @@ impl<T: Copy> Plane<T> {
         }
     }
 
+    /// Sets value `k` if the plane was computed.
+    ///
+    /// # Safety
+    /// No other thread accesses value `k` meanwhile, and the plane's film outlives the call.
+    #[inline(always)]
+    unsafe fn put(&self, k: usize, value: T) {
+        if k < self.len {
+            // SAFETY: in bounds, and exclusive by the caller's contract.
+            unsafe { self.start.add(k).write(value) }
+        }
+    }
+
     /// Sets values `k..k + n` to `value` if the plane was computed.
     ///
     /// # Safety
@@ -178,16 +190,31 @@ pub struct TileWriter<'a> {
 
 impl TileWriter<'_> {
     /// Sets pixel `(i, j)`, which must lie in the writer's tile.
+    #[inline]
     pub fn set(&mut self, i: u32, j: u32, sample: &Sample) {
-        self.fill(
-            Tile {
-                x0: i,
-                y0: j,
-                x1: i + 1,
-                y1: j + 1,
-            },
-            sample,
+        let t = self.tile;
+        assert!(
+            (t.x0..t.x1).contains(&i) && (t.y0..t.y1).contains(&j),
+            "pixel ({i}, {j}) outside {t:?}"
         );
+        let p = self.planes;
+        let k = j as usize * p.width + i as usize;
+        let [r, g, b] = sample.rgb;
+        // SAFETY: the pixel lies in this writer's tile, which no other writer shares
+        // (`Film::from_tiles`), and the film outlives the writer.
+        unsafe {
+            p.r.put(k, r);
+            p.g.put(k, g);
+            p.b.put(k, b);
+            p.a.put(k, sample.alpha);
+            p.z.put(k, sample.depth);
+            for (plane, value) in p.normal.iter().zip(sample.normal) {
+                plane.put(k, value);
+            }
+            p.instance_id.put(k, sample.instance);
+            p.primitive_id.put(k, sample.primitive);
+            p.distance.put(k, sample.distance);
+        }
     }
 
     /// Sets every pixel of `pixels`, which must lie in the writer's tile, to `sample`.

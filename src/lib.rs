@@ -15,6 +15,7 @@ pub mod accel;
 pub mod bench;
 pub mod camera;
 pub mod cli;
+pub mod cpu;
 pub mod depth_check;
 pub mod film;
 pub mod lighting;

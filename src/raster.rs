@@ -40,6 +40,7 @@ struct ScreenTriangle {
 }
 
 /// `(b − a) × (p − a)` on the raster plane: positive when `p` is to the right of `a → b` with y down.
+#[inline(always)]
 fn orient(a: &ScreenVertex, b: &ScreenVertex, px: f64, py: f64) -> f64 {
     (b.x - a.x) * (py - a.y) - (b.y - a.y) * (px - a.x)
 }
@@ -55,6 +56,7 @@ struct Edge {
 }
 
 impl Edge {
+    #[inline(always)]
     fn new(a: &ScreenVertex, b: &ScreenVertex) -> Self {
         if a.position_order(b) == Ordering::Greater {
             Self {
@@ -72,6 +74,7 @@ impl Edge {
     }
 
     /// The edge function of `a → b` at a point.
+    #[inline(always)]
     fn at(&self, px: f64, py: f64) -> f64 {
         self.sign * orient(&self.from, &self.to, px, py)
     }
@@ -86,6 +89,7 @@ fn edge(a: &ScreenVertex, b: &ScreenVertex, px: f64, py: f64) -> f64 {
 /// Top-left rule for a positively oriented triangle in y-down raster space: a pixel centre exactly
 /// on an edge belongs to the triangle only if the edge is a top edge (horizontal, going right) or a
 /// left edge (going up). The neighbour sees the reversed edge, which is neither: drawn once.
+#[inline(always)]
 fn owns_edge(a: &ScreenVertex, b: &ScreenVertex) -> bool {
     let (dx, dy) = (b.x - a.x, b.y - a.y);
     dy < 0.0 || (dy == 0.0 && dx > 0.0)
@@ -132,6 +136,7 @@ fn clip_to_near(triangle: [MassPoint; 3], near: f64) -> Vec<MassPoint> {
 }
 
 /// The raster position and `1/m` of a mass-point in front of the near plane.
+#[inline(always)]
 fn screen_vertex(camera: &Camera, mp: &MassPoint) -> Option<ScreenVertex> {
     if mp.mass < f64::from(camera.near_mass()) {
         return None;
@@ -145,6 +150,7 @@ fn screen_vertex(camera: &Camera, mp: &MassPoint) -> Option<ScreenVertex> {
 }
 
 /// A screen triangle, positively oriented, unless it is edge-on or off the image.
+#[inline(always)]
 fn push_triangle(
     camera: &Camera,
     [a, mut b, mut c]: [ScreenVertex; 3],
@@ -194,6 +200,7 @@ fn screen_triangles(
 
 /// The inclusive range of pixels whose centres `(i + ½, j + ½)` lie in the triangle's bounding box,
 /// clipped to the image; `None` when it is off-image.
+#[inline(always)]
 fn pixel_bounds(v: &[ScreenVertex; 3], width: u32, height: u32) -> Option<(u32, u32, u32, u32)> {
     let (min_x, max_x) = (
         v[0].x.min(v[1].x).min(v[2].x),
@@ -213,6 +220,7 @@ fn pixel_bounds(v: &[ScreenVertex; 3], width: u32, height: u32) -> Option<(u32, 
 /// The pixels of row `py` that may be inside the triangle, within `[first, last]`: each edge
 /// function is linear along the row, `e(x) = A·x + B`, and bounds x on one side. The span is widened
 /// by a pixel, so it only prunes: coverage is still decided by the exact edge tests.
+#[inline(always)]
 fn row_span(v: &[ScreenVertex; 3], py: f64, first: u32, last: u32) -> Option<(u32, u32)> {
     let (mut lo, mut hi) = (f64::from(first) + 0.5, f64::from(last) + 0.5);
     for k in 0..3 {
@@ -257,25 +265,42 @@ fn setup(scene: &Scene) -> Vec<Vec<ScreenTriangle>> {
         let projected: Vec<MassPoint> = mesh.positions.par_iter().map(project).collect();
         let screen: Vec<Option<ScreenVertex>> = projected
             .par_iter()
-            .map(|mp| screen_vertex(camera, mp))
+            .map(|mp| crate::cpu::dispatch(|| screen_vertex(camera, mp)))
             .collect();
         let instance_pieces: Vec<Vec<ScreenTriangle>> = mesh
             .triangles
             .par_chunks(SETUP_CHUNK)
             .enumerate()
             .map(|(chunk, triangles)| {
-                let mut local = Vec::with_capacity(triangles.len());
-                for (k, triangle) in triangles.iter().enumerate() {
-                    let primitive = (chunk * SETUP_CHUNK + k) as u32;
-                    let corners = triangle.map(|v| v as usize);
-                    if let [Some(a), Some(b), Some(c)] = corners.map(|v| screen[v]) {
-                        push_triangle(camera, [a, b, c], index as u32, primitive, &mut local);
-                    } else if corners.iter().any(|&v| projected[v].mass >= near) {
-                        let polygon = clip_to_near(corners.map(|v| projected[v]), near);
-                        screen_triangles(camera, &polygon, index as u32, primitive, &mut local);
-                    }
-                }
-                local
+                crate::cpu::dispatch(
+                    #[inline(always)]
+                    || {
+                        let mut local = Vec::with_capacity(triangles.len());
+                        for (k, triangle) in triangles.iter().enumerate() {
+                            let primitive = (chunk * SETUP_CHUNK + k) as u32;
+                            let corners = triangle.map(|v| v as usize);
+                            if let [Some(a), Some(b), Some(c)] = corners.map(|v| screen[v]) {
+                                push_triangle(
+                                    camera,
+                                    [a, b, c],
+                                    index as u32,
+                                    primitive,
+                                    &mut local,
+                                );
+                            } else if corners.iter().any(|&v| projected[v].mass >= near) {
+                                let polygon = clip_to_near(corners.map(|v| projected[v]), near);
+                                screen_triangles(
+                                    camera,
+                                    &polygon,
+                                    index as u32,
+                                    primitive,
+                                    &mut local,
+                                );
+                            }
+                        }
+                        local
+                    },
+                )
             })
             .collect();
         pieces.extend(instance_pieces);
@@ -300,6 +325,7 @@ struct Fragment {
 }
 
 impl Fragment {
+    #[inline(always)]
     fn is_before(&self, other: &Fragment) -> bool {
         (self.mass, self.instance, self.primitive) < (other.mass, other.instance, other.primitive)
     }
@@ -321,7 +347,7 @@ pub fn rasterize(scene: &Scene, progress: &ProgressBar, channels: ChannelSet) ->
         progress,
         |tile, writer| {
             let bin = &bins[(tile.y0 / TILE) as usize * tiles_across + (tile.x0 / TILE) as usize];
-            rasterize_tile(&shader, camera, &pieces, bin, tile, writer);
+            crate::cpu::dispatch(|| rasterize_tile(&shader, camera, &pieces, bin, tile, writer));
         },
     )
 }
@@ -347,6 +373,7 @@ fn bin(pieces: &[Vec<ScreenTriangle>], width: u32, height: u32) -> Vec<Vec<Trian
     bins
 }
 
+#[inline(always)]
 fn rasterize_tile(
     shader: &Shader,
     camera: &Camera,

@@ -11,7 +11,7 @@ use crate::film::Tile;
 use crate::transform::InstanceTransform;
 use glam::{DVec2, DVec3};
 use obvhs::cwbvh::{node::CwBvhNode, CwBvh};
-use std::cell::RefCell;
+use std::cell::Cell;
 
 /// Pixels on a side of a packet (a render tile is split into packets).
 pub const PACKET: u32 = 16;
@@ -146,6 +146,7 @@ impl Bounds {
         }
     }
 
+    #[inline(always)]
     fn to_local(self, t: &InstanceTransform) -> Self {
         Self {
             planes: self.planes.map(|p| p.to_local(t)),
@@ -160,6 +161,7 @@ impl Bounds {
     /// The pixels of `tile` whose centre rays may meet the convex hull of `points`: the rectangle
     /// their projections span (padded by `PIXEL_PAD`); the whole tile when a point is not in front
     /// of the near plane (it has no projection); `None` when no pixel can.
+    #[inline(always)]
     fn covered_pixels(&self, points: &[DVec3], tile: Tile) -> Option<Tile> {
         let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
         for &p in points {
@@ -267,6 +269,7 @@ impl ChildrenInView {
     /// Whether child `c` may hold a hit nearer than the current hits of the rays it covers. A box
     /// nearer than every current hit cannot be occluded; one farther than all is; in between, the
     /// current hits of the pixels it covers decide.
+    #[inline(always)]
     fn may_hit(&self, c: usize, packet: &Packet) -> bool {
         let min_mass = self.min_mass[c];
         let occluded = |farthest_t: f64| min_mass > farthest_t * (1.0 + MASS_SLACK);
@@ -350,6 +353,7 @@ impl Packet {
     }
 
     /// Makes `hit` ray `k`'s closest hit if it comes before the current one.
+    #[inline(always)]
     fn offer(&mut self, k: usize, hit: Hit) {
         if !self.has_hit[k] || hit.is_before(&self.best[k]) {
             let previous = self.best_t[k];
@@ -367,6 +371,7 @@ impl Packet {
     }
 
     /// Recomputes `farthest_t` if the ray that held it (or the last ray without a hit) improved.
+    #[inline(always)]
     fn refresh_farthest_t(&mut self) {
         if self.farthest_t_stale {
             self.farthest_t = self.best_t[..self.len()].iter().copied().fold(0.0, larger);
@@ -376,6 +381,7 @@ impl Packet {
 
     /// The largest current hit distance over the rays of a pixel rectangle (infinite while one of
     /// them has no hit).
+    #[inline(always)]
     fn max_t_in(&self, pixels: Tile) -> f64 {
         let width = (pixels.x1 - pixels.x0) as usize;
         (pixels.y0..pixels.y1)
@@ -409,6 +415,7 @@ impl LocalRays {
         self.visit += 1;
     }
 
+    #[inline(always)]
     fn get(&mut self, k: usize, make: impl FnOnce() -> PreparedRay) -> &PreparedRay {
         if self.stamps[k] != self.visit {
             self.rays[k] = None;
@@ -458,6 +465,7 @@ impl ChildBoxes {
 /// Visits the CwBvh under `bounds` for the packet's rays: `leaf(packet, first_slot, count, pixels)`
 /// is called for every leaf whose box may hold a hit nearer than the current hits of the rays it
 /// covers (those of `pixels`); nearer children (by least mass) are visited first.
+#[inline(always)]
 fn traverse(
     bvh: &CwBvh,
     bounds: &Bounds,
@@ -517,40 +525,46 @@ impl PacketHits<'_> {
 
 thread_local! {
     /// Each worker thread's [`Scratch`], made on its first packet.
-    static SCRATCH: RefCell<Option<Box<Scratch>>> = const { RefCell::new(None) };
+    static SCRATCH: Cell<Option<Box<Scratch>>> = const { Cell::new(None) };
 }
 
 impl Accel {
     /// Calls `each` with the closest hits of the camera's primary rays through the centres of the
     /// pixels of `tile`, one [`PacketHits`] per packet of up to `PACKET × PACKET` rays traced
-    /// together. Each hit equals [`Accel::intersect`] on its ray.
+    /// together, compiled for the CPU ([`crate::cpu::dispatch`]). Each hit equals
+    /// [`Accel::intersect`] on its ray.
     pub fn trace_primary(&self, camera: &Camera, tile: Tile, mut each: impl FnMut(PacketHits)) {
-        SCRATCH.with_borrow_mut(|scratch| {
-            let scratch = scratch.get_or_insert_with(|| {
-                Box::new(Scratch {
-                    packet: Packet::new(),
-                    local_rays: LocalRays::new(),
-                    tlas_stack: Vec::new(),
-                    blas_stack: Vec::new(),
-                })
-            });
-            for py in (tile.y0..tile.y1).step_by(PACKET as usize) {
-                for px in (tile.x0..tile.x1).step_by(PACKET as usize) {
-                    let block = Tile {
-                        x0: px,
-                        y0: py,
-                        x1: (px + PACKET).min(tile.x1),
-                        y1: (py + PACKET).min(tile.y1),
-                    };
-                    self.trace_packet(camera, block, scratch);
-                    each(PacketHits {
-                        packet: &scratch.packet,
-                    });
+        let mut scratch = SCRATCH.take().unwrap_or_else(|| {
+            Box::new(Scratch {
+                packet: Packet::new(),
+                local_rays: LocalRays::new(),
+                tlas_stack: Vec::new(),
+                blas_stack: Vec::new(),
+            })
+        });
+        crate::cpu::dispatch(
+            #[inline(always)]
+            || {
+                for py in (tile.y0..tile.y1).step_by(PACKET as usize) {
+                    for px in (tile.x0..tile.x1).step_by(PACKET as usize) {
+                        let block = Tile {
+                            x0: px,
+                            y0: py,
+                            x1: (px + PACKET).min(tile.x1),
+                            y1: (py + PACKET).min(tile.y1),
+                        };
+                        self.trace_packet(camera, block, &mut scratch);
+                        each(PacketHits {
+                            packet: &scratch.packet,
+                        });
+                    }
                 }
-            }
-        })
+            },
+        );
+        SCRATCH.set(Some(scratch));
     }
 
+    #[inline(always)]
     fn trace_packet(&self, camera: &Camera, block: Tile, scratch: &mut Scratch) {
         let Scratch {
             packet,
@@ -607,6 +621,7 @@ struct TriangleRef<'a> {
 /// Tests one BLAS triangle of a leaf covering `leaf_pixels` against the packet's rays there whose
 /// pixel centres lie in its projected bounding box (the triangle's own box is skipped when the leaf
 /// covers a single pixel).
+#[inline(always)]
 fn test_triangle(
     camera: &Camera,
     triangle: TriangleRef,

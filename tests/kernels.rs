@@ -1,0 +1,102 @@
+//! The x86-64-v3 kernels (AVX2, chosen at run time) and the baseline ones forced with
+//! `QUATRACE_KERNEL=baseline` write byte-identical files: on every scene in `scenes/`, for the ray
+//! tracer and the rasterizer, with every channel.
+
+mod common;
+use common::scenes_dir;
+use std::path::Path;
+use std::process::Command;
+
+/// Runs `quatrace METHOD SCENE` with every channel at 160×90 under `kernel` (None: the detected
+/// one); returns the EXR's bytes and the kernel `--stats` reports.
+fn render(dir: &Path, method: &str, scene: &Path, kernel: Option<&str>) -> (Vec<u8>, String) {
+    let name = format!(
+        "{}-{method}-{}",
+        scene.file_stem().unwrap().to_string_lossy(),
+        kernel.unwrap_or("detected")
+    );
+    let (exr, stats) = (
+        dir.join(format!("{name}.exr")),
+        dir.join(format!("{name}.json")),
+    );
+    let mut command = Command::new(env!("CARGO_BIN_EXE_quatrace"));
+    command.args([
+        method,
+        &scene.to_string_lossy(),
+        "--width",
+        "160",
+        "--height",
+        "90",
+        "--channels",
+        "R,G,B,A,Z,N,id,distance",
+        "--quiet",
+        "-o",
+    ]);
+    command
+        .arg(&exr)
+        .arg("--stats")
+        .arg(&stats)
+        .env_remove("QUATRACE_KERNEL");
+    if let Some(kernel) = kernel {
+        command.env("QUATRACE_KERNEL", kernel);
+    }
+    let out = command.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stats: serde_json::Value = serde_json::from_slice(&std::fs::read(stats).unwrap()).unwrap();
+    (
+        std::fs::read(exr).unwrap(),
+        stats["kernel"].as_str().unwrap().to_string(),
+    )
+}
+
+#[cfg(target_arch = "x86_64")]
+fn cpu_has_x86_v3() -> bool {
+    ["avx2", "fma", "bmi1", "bmi2", "lzcnt", "movbe", "sse4.2"]
+        .iter()
+        .all(|f| match *f {
+            "avx2" => is_x86_feature_detected!("avx2"),
+            "fma" => is_x86_feature_detected!("fma"),
+            "bmi1" => is_x86_feature_detected!("bmi1"),
+            "bmi2" => is_x86_feature_detected!("bmi2"),
+            "lzcnt" => is_x86_feature_detected!("lzcnt"),
+            "movbe" => is_x86_feature_detected!("movbe"),
+            _ => is_x86_feature_detected!("sse4.2"),
+        })
+}
+
+#[test]
+fn both_kernels_write_identical_files_on_every_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut scenes: Vec<_> = std::fs::read_dir(scenes_dir())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    scenes.sort();
+    assert!(scenes.len() >= 10, "{} scenes", scenes.len());
+    #[cfg(target_arch = "x86_64")]
+    let expected = if cpu_has_x86_v3() {
+        "x86-64-v3"
+    } else {
+        "baseline"
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let expected = "baseline";
+    for scene in &scenes {
+        for method in ["render", "raster"] {
+            let (detected, kernel) = render(dir.path(), method, scene, None);
+            assert_eq!(kernel, expected, "{}", scene.display());
+            let (baseline, kernel) = render(dir.path(), method, scene, Some("baseline"));
+            assert_eq!(kernel, "baseline");
+            assert!(
+                detected == baseline,
+                "{method} {}: the kernels' files differ",
+                scene.display()
+            );
+        }
+    }
+}
