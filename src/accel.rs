@@ -223,9 +223,10 @@ const MAX_TIED_BOXES: usize = 32;
 /// Primitive bounding boxes, and the primitives grouped by a hash of their box's bits.
 struct PrimitiveBoxes {
     boxes: Vec<Aabb>,
-    /// `(box hash, primitive index)`, sorted: primitives with identical boxes are adjacent, in
-    /// index order.
-    by_box: Vec<(u64, u32)>,
+    /// `box hash << 32 | primitive index` (the hash's high 32 bits), sorted: primitives with
+    /// identical boxes are adjacent, in index order. One `u64` per primitive sorts twice as fast
+    /// as a pair.
+    by_box: Vec<u64>,
 }
 
 impl PrimitiveBoxes {
@@ -234,30 +235,31 @@ impl PrimitiveBoxes {
         use std::hash::{BuildHasher, BuildHasherDefault};
         let hasher = BuildHasherDefault::<KeyHasher>::default();
         let boxes: Vec<Aabb> = prims.par_iter().map(Boundable::aabb).collect();
-        let mut by_box: Vec<(u64, u32)> = boxes
+        let mut by_box: Vec<u64> = boxes
             .par_iter()
             .enumerate()
             .map(|(i, b)| {
                 let bits = [b.min.to_array(), b.max.to_array()].map(|v| v.map(f32::to_bits));
-                (hasher.hash_one(bits), i as u32)
+                hasher.hash_one(bits) & !u64::from(u32::MAX) | i as u64
             })
             .collect();
-        by_box.par_sort_unstable();
+        rdst::RadixSort::radix_sort_unstable(&mut by_box);
         Self { boxes, by_box }
     }
 
     /// The groups of two or more primitives whose boxes hash alike (identical boxes, or a
     /// collision), each in index order.
-    fn tied_groups(&self) -> impl Iterator<Item = &[(u64, u32)]> {
+    fn tied_groups(&self) -> impl Iterator<Item = impl Iterator<Item = u32> + '_> {
         self.by_box
-            .chunk_by(|a, b| a.0 == b.0)
+            .chunk_by(|a, b| a >> 32 == b >> 32)
             .filter(|group| group.len() > 1)
+            .map(|group| group.iter().map(|&key| key as u32))
     }
 
     /// The size of the largest group of primitives with identical boxes (1 if none share one).
     fn largest_tie(&self) -> usize {
         self.tied_groups()
-            .map(<[_]>::len)
+            .map(Iterator::count)
             .max()
             .unwrap_or(usize::from(!self.boxes.is_empty()))
     }
@@ -340,12 +342,7 @@ fn repeated_triangles(tris: &[Triangle], boxes: &PrimitiveBoxes) -> Vec<u32> {
     let mut repeats = Vec::new();
     for group in boxes.tied_groups() {
         let mut seen: HashSet<_, BuildHasherDefault<KeyHasher>> = HashSet::default();
-        repeats.extend(
-            group
-                .iter()
-                .filter(|&&(_, i)| !seen.insert(position_key(&tris[i as usize])))
-                .map(|&(_, i)| i),
-        );
+        repeats.extend(group.filter(|&i| !seen.insert(position_key(&tris[i as usize]))));
     }
     repeats.sort_unstable();
     repeats

@@ -121,6 +121,8 @@ fn half_area(aabb: &Aabb) -> f32 {
 struct Child {
     binary: usize,
     leaf_count: Option<u32>,
+    /// Half its box's surface area.
+    area: f32,
 }
 
 impl Child {
@@ -128,6 +130,7 @@ impl Child {
         Self {
             binary,
             leaf_count: small_subtree_count(bvh2, binary),
+            area: half_area(bvh2.nodes[binary].aabb()),
         }
     }
 }
@@ -135,29 +138,49 @@ impl Child {
 /// The binary nodes that become the wide node's children: start from the two children of
 /// `binary_index` (or the node itself if it is small enough to be one leaf) and open the largest
 /// child that cannot be a leaf until there are eight or none is left to open.
-fn widest_children(bvh2: &Bvh2, binary_index: usize) -> Vec<Child> {
-    let root = Child::new(bvh2, binary_index);
-    if root.leaf_count.is_some() {
-        return vec![root];
+fn widest_children(bvh2: &Bvh2, binary_index: usize) -> Children {
+    let mut children = Children {
+        slots: [Child::default(); WIDTH],
+        len: 1,
+    };
+    children.slots[0] = Child::new(bvh2, binary_index);
+    if children.slots[0].leaf_count.is_some() {
+        return children;
     }
     let first = bvh2.nodes[binary_index].first_index as usize;
-    let mut children = Vec::with_capacity(WIDTH);
-    children.extend([Child::new(bvh2, first), Child::new(bvh2, first + 1)]);
-    let area = |c: &Child| half_area(bvh2.nodes[c.binary].aabb());
-    while children.len() < WIDTH {
-        let openable = children
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| c.leaf_count.is_none())
-            .max_by(|a, b| area(a.1).total_cmp(&area(b.1)));
-        let Some((slot, opened)) = openable else {
+    children.slots[..2].copy_from_slice(&[Child::new(bvh2, first), Child::new(bvh2, first + 1)]);
+    children.len = 2;
+    while children.len < WIDTH {
+        // The largest child that is not a leaf (the last of equals).
+        let mut opened: Option<(usize, f32)> = None;
+        for (k, child) in children.iter().enumerate() {
+            let larger = |&(_, area): &(usize, f32)| child.area.total_cmp(&area).is_ge();
+            if child.leaf_count.is_none() && opened.as_ref().is_none_or(larger) {
+                opened = Some((k, child.area));
+            }
+        }
+        let Some((slot, _)) = opened else {
             break;
         };
-        let first = bvh2.nodes[opened.binary].first_index as usize;
-        children[slot] = Child::new(bvh2, first);
-        children.push(Child::new(bvh2, first + 1));
+        let first = bvh2.nodes[children.slots[slot].binary].first_index as usize;
+        children.slots[slot] = Child::new(bvh2, first);
+        children.slots[children.len] = Child::new(bvh2, first + 1);
+        children.len += 1;
     }
     children
+}
+
+/// Up to eight children of a wide node, in slot order.
+struct Children {
+    slots: [Child; WIDTH],
+    len: usize,
+}
+
+impl std::ops::Deref for Children {
+    type Target = [Child];
+    fn deref(&self) -> &[Child] {
+        &self.slots[..self.len]
+    }
 }
 
 /// The smallest power of two `q` per axis with `255·q ≥ extent` (at least one of 1e-20 / 255),
