@@ -1,5 +1,6 @@
 //! The two depth paths side by side on the ~1M-triangle bumpy sphere at 1920×1080: the ray tracer's
-//! primary-ray pass (throughput in rays = pixels) and the rasterizer (throughput in triangles).
+//! primary-ray pass (throughput in rays = pixels; also the all-miss frame, the film and packet
+//! floor) and the rasterizer (throughput in triangles).
 //!
 //! `cargo bench --bench depth_paths`; under `cargo test` each runs once as a smoke test.
 
@@ -50,6 +51,19 @@ fn depth_paths(c: &mut Criterion) {
             b.iter(|| quatrace::render::render(&scene, &accel, &ProgressBar::hidden(), channels))
         });
     }
+    // The floor: a frame in which every ray misses (the sphere behind the camera), depth only.
+    let behind_toml = SPHERE_1M.replace("[0.0, 0.0, 3.1]", "[0.0, 0.0, -3.1]");
+    let behind = Scene::from_toml(&behind_toml, Path::new("behind"), Path::new(".")).unwrap();
+    group.bench_function("trace_frame_all_miss_depth_only", |b| {
+        b.iter(|| {
+            quatrace::render::render(
+                &behind,
+                &accel,
+                &ProgressBar::hidden(),
+                ChannelSet::of(&[Channel::Z]),
+            )
+        })
+    });
     group.finish();
 }
 
