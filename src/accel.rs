@@ -545,6 +545,7 @@ struct InstanceEntry {
 impl InstanceEntry {
     /// The world ray carried into instance space by the inverse sandwich (docs/math.md, Instances).
     /// Its `f32` tests start at the point of the ray nearest the mesh's centre.
+    #[inline(always)]
     fn local_ray(&self, world: &WorldRay) -> PreparedRay {
         PreparedRay::towards(
             self.transform.local_from_world_point(world.origin),

@@ -154,11 +154,13 @@ impl Camera {
     /// `q(N, θ/2)(O + cotθ N + w)q(N, θ/2) = cscθ N + w`. It is deliberately not normalised, so the
     /// ray parameter of a hit is its mass. Since `w` is affine in the raster position and the
     /// sandwich is linear, this is the sandwiched corner plus `px` and `py` sandwiched pixel steps.
+    #[inline(always)]
     pub fn ray_direction(&self, px: f64, py: f64) -> DVec3 {
         self.corner_direction + px * self.step_x + py * self.step_y
     }
 
     /// The ray direction through the centre of pixel (i, j).
+    #[inline(always)]
     pub fn pixel_ray_direction(&self, i: u32, j: u32) -> DVec3 {
         self.ray_direction(f64::from(i) + 0.5, f64::from(j) + 0.5)
     }

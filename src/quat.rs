@@ -129,11 +129,13 @@ impl Quaternion {
 
     /// **Theorem 1 (rotation sandwich)**: `v ↦ q v q*` rotates `v` by θ about `N` for
     /// `q = q(N, θ/2)`. Literal Hamilton products; `q` must be a unit quaternion.
+    #[inline(always)]
     pub fn rotate(self, v: DVec3) -> DVec3 {
         (self * Self::pure(v) * self.conjugate()).vector
     }
 
     /// The inverse rotation `v ↦ q* v q` of a unit quaternion.
+    #[inline(always)]
     pub fn rotate_inverse(self, v: DVec3) -> DVec3 {
         self.conjugate().rotate(v)
     }
@@ -154,6 +156,7 @@ impl Quaternion {
 impl Mul for Quaternion {
     type Output = Self;
     /// Hamilton product `(aO + v)(αO + w) = (aα − v·w)O + (αv + aw + v×w)`.
+    #[inline(always)]
     fn mul(self, rhs: Self) -> Self {
         Self::new(
             self.mass * rhs.mass - self.vector.dot(rhs.vector),

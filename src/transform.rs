@@ -36,6 +36,7 @@ impl Default for InstanceTransform {
 impl InstanceTransform {
     /// `M p M` (Theorem 2: `p` mirrored in the plane ⊥ M), or `p` for an unmirrored instance. It
     /// is its own inverse.
+    #[inline(always)]
     pub fn mirrored(&self, p: DVec3) -> DVec3 {
         self.mirror.map_or(p, |m| Quaternion::reflect(m, p))
     }
@@ -46,18 +47,21 @@ impl InstanceTransform {
     }
 
     /// `M (S⁻¹ ⊙ (q* (P − T) q)) M`, the inverse of [`Self::world_from_local_point`].
+    #[inline(always)]
     pub fn local_from_world_point(&self, p: DVec3) -> DVec3 {
         self.mirrored(self.rotation.rotate_inverse(p - self.translation) / self.scale)
     }
 
     /// `M (S⁻¹ ⊙ (q* D q)) M`: a ray direction into instance space, not renormalised, so t is
     /// unchanged.
+    #[inline(always)]
     pub fn local_from_world_vector(&self, d: DVec3) -> DVec3 {
         self.mirrored(self.rotation.rotate_inverse(d) / self.scale)
     }
 
     /// `(M (S ⊙ q* n q) M)`: the instance-space coefficients of a world-space linear form `n·x`,
     /// i.e. `n·(world linear part of x) = (this)·x` (the transpose of the linear part).
+    #[inline(always)]
     pub fn local_from_world_covector(&self, n: DVec3) -> DVec3 {
         self.mirrored(self.scale * self.rotation.rotate_inverse(n))
     }

@@ -34,12 +34,14 @@ pub struct PreparedRay {
 /// either sign gets the positive reciprocal: the box test picks near and far planes by `d < 0`,
 /// which is false for `−0.0`, so a negative reciprocal there would swap them and cull every box
 /// (obvhs's own `safe_inverse` has this flaw).
+#[inline(always)]
 fn safe_reciprocal(d: Vec3A) -> Vec3A {
     let magnitude = d.abs().max(Vec3A::splat(MIN_DIRECTION));
     Vec3A::select(d.cmplt(Vec3A::ZERO), -magnitude, magnitude).recip()
 }
 
 /// The unit vector along axis `k`.
+#[inline(always)]
 fn axis(k: usize) -> Vec3A {
     Vec3A::AXES[k]
 }
@@ -53,6 +55,7 @@ impl PreparedRay {
     /// [`PreparedRay::new`], with the `f32` tests done from the point of the ray nearest `centre`
     /// (the middle of the geometry to be tested): a mesh 10⁻⁴ across seen from 10³ away keeps the
     /// `f32` precision of its own size, not that of its distance.
+    #[inline(always)]
     pub fn towards(origin64: DVec3, direction64: DVec3, near: f32, centre: DVec3) -> Self {
         let along = (centre - origin64).dot(direction64) / direction64.length_squared();
         // Rounded to f32 first, so that the offset the f32 parameters are shifted by is exact.
@@ -105,6 +108,7 @@ impl PreparedRay {
     /// `n·(v₀ − o) / n·d`, in `f64` from the `f64` ray: the watertight test decides *whether* and
     /// *which* triangle is hit, this gives *where* to ~1e-15 rather than to the ~1e-7/cos(incidence)
     /// of its `f32` arithmetic.
+    #[inline(always)]
     pub(super) fn precise_t(&self, vertex: DVec3, normal: DVec3) -> f64 {
         normal.dot(vertex - self.origin) / normal.dot(self.direction)
     }

@@ -207,6 +207,7 @@ pub struct Mesh {
 
 /// The unnormalised face normal `(b − a) × (c − a)` of a triangle, in `f64` (its length is twice
 /// the area): the one expression that the ray tracer's hits and the rasterizer's shading share.
+#[inline(always)]
 pub fn face_normal([a, b, c]: [DVec3; 3]) -> DVec3 {
     (b - a).cross(c - a)
 }
