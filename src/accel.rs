@@ -232,9 +232,13 @@ struct PrimitiveBoxes {
 impl PrimitiveBoxes {
     fn of<T: Boundable + Sync>(prims: &[T]) -> Self {
         use rayon::prelude::*;
+        Self::from_boxes(prims.par_iter().map(Boundable::aabb).collect())
+    }
+
+    fn from_boxes(boxes: Vec<Aabb>) -> Self {
+        use rayon::prelude::*;
         use std::hash::{BuildHasher, BuildHasherDefault};
         let hasher = BuildHasherDefault::<KeyHasher>::default();
-        let boxes: Vec<Aabb> = prims.par_iter().map(Boundable::aabb).collect();
         let mut by_box: Vec<u64> = boxes
             .par_iter()
             .enumerate()
@@ -336,13 +340,14 @@ fn tie_breaking_offset(i: u64) -> Vec3A {
     Vec3A::new(unit(z), unit(z >> 16), unit(z >> 32))
 }
 
-/// The indices (ascending) of triangles that repeat an earlier one's three positions: repeats
-/// have identical boxes, so only the tied box groups are searched.
-fn repeated_triangles(tris: &[Triangle], boxes: &PrimitiveBoxes) -> Vec<u32> {
+/// The indices (ascending) of the triangles `triangle(i)` whose boxes are `boxes` that repeat an
+/// earlier one's three positions: repeats have identical boxes, so only the tied box groups are
+/// searched.
+fn repeated_triangles(triangle: impl Fn(u32) -> Triangle, boxes: &PrimitiveBoxes) -> Vec<u32> {
     let mut repeats = Vec::new();
     for group in boxes.tied_groups() {
         let mut seen: HashSet<_, BuildHasherDefault<KeyHasher>> = HashSet::default();
-        repeats.extend(group.filter(|&i| !seen.insert(position_key(&tris[i as usize]))));
+        repeats.extend(group.filter(|&i| !seen.insert(position_key(&triangle(i)))));
     }
     repeats.sort_unstable();
     repeats
@@ -380,27 +385,26 @@ impl Blas {
     /// and duplicate triangles out.
     pub fn build(mesh: &Mesh, settings: BuildSettings) -> Self {
         use rayon::prelude::*;
-        let all: Vec<Triangle> = (0..mesh.triangles.len())
+        let triangle = |i: u32| {
+            let [v0, v1, v2] = mesh.triangle_vertices(i as usize).map(Vec3A::from);
+            Triangle { v0, v1, v2 }
+        };
+        // The mesh's triangles kept, by index; no copy of them is made before the final order.
+        let boxes_of = |ids: &[u32]| {
+            PrimitiveBoxes::from_boxes(ids.par_iter().map(|&i| triangle(i).aabb()).collect())
+        };
+        let ids: Vec<u32> = (0..mesh.triangles.len() as u32)
             .into_par_iter()
-            .map(|i| {
-                let [v0, v1, v2] = mesh.triangle_vertices(i).map(Vec3A::from);
-                Triangle { v0, v1, v2 }
-            })
+            .filter(|&i| !mesh.is_degenerate(i as usize))
             .collect();
-        let degenerate_ones: Vec<u32> = (0..all.len() as u32)
-            .into_par_iter()
-            .filter(|&i| mesh.is_degenerate(i as usize))
-            .collect();
-        let ids = without((0..all.len() as u32).collect(), &degenerate_ones);
-        let tris = without(all, &degenerate_ones);
-        let mut boxes = PrimitiveBoxes::of(&tris);
-        let repeats = repeated_triangles(&tris, &boxes);
-        let (ids, tris) = if repeats.is_empty() {
-            (ids, tris)
+        let mut boxes = boxes_of(&ids);
+        let repeats = repeated_triangles(|k| triangle(ids[k as usize]), &boxes);
+        let ids = if repeats.is_empty() {
+            ids
         } else {
-            let tris = without(tris, &repeats);
-            boxes = PrimitiveBoxes::of(&tris);
-            (without(ids, &repeats), tris)
+            let ids = without(ids, &repeats);
+            boxes = boxes_of(&ids);
+            ids
         };
         let duplicates = repeats.len();
         let bvh = build_bvh(&boxes, settings);
@@ -408,8 +412,9 @@ impl Blas {
             .primitive_indices
             .par_iter()
             .map(|&p| {
-                let t = &tris[p as usize];
-                ([t.v0, t.v1, t.v2], ids[p as usize])
+                let id = ids[p as usize];
+                let t = triangle(id);
+                ([t.v0, t.v1, t.v2], id)
             })
             .unzip();
         Self {
