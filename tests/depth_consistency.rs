@@ -51,12 +51,7 @@ fn compare_exrs(scene: &str) -> (u64, u64, u64, f64, usize) {
 
 #[test]
 fn every_scene_passes_the_depth_check_with_default_tolerances() {
-    let mut scenes: Vec<_> = fs::read_dir(scenes_dir())
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    scenes.sort();
+    let scenes = scene_files();
     assert!(scenes.len() >= 16, "{} scenes", scenes.len());
     for path in scenes {
         let (code, report, stdout) = check(path.to_str().unwrap(), &[]);

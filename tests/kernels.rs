@@ -3,7 +3,7 @@
 //! tracer and the rasterizer, with every channel.
 
 mod common;
-use common::scenes_dir;
+use common::scene_files;
 use std::path::Path;
 use std::process::Command;
 
@@ -71,12 +71,7 @@ fn cpu_has_x86_v3() -> bool {
 #[test]
 fn both_kernels_write_identical_files_on_every_scene() {
     let dir = tempfile::tempdir().unwrap();
-    let mut scenes: Vec<_> = std::fs::read_dir(scenes_dir())
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    scenes.sort();
+    let scenes = scene_files();
     assert!(scenes.len() >= 10, "{} scenes", scenes.len());
     #[cfg(target_arch = "x86_64")]
     let expected = if cpu_has_x86_v3() {
