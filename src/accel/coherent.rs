@@ -201,22 +201,28 @@ impl Bounds {
             pixels: [Tile::default(); 8],
             in_view: 0,
         };
+        // The pixel ranges of all eight children at once, as straight-line lane arithmetic (it
+        // vectorizes); lanes of children not wholly in front of the near plane are computed but
+        // unused. One reciprocal per mass bound instead of eight divisions: its rounding is far
+        // inside `PIXEL_PAD`.
+        let inverse_min = min_mass.map(|m| 1.0 / m);
+        let inverse_max = max_mass.map(|m| 1.0 / m);
+        let range = |lo: &[f64; 8], hi: &[f64; 8], centre: f64, start: u32, end: u32| {
+            let (mut first, mut last) = ([0.0; 8], [0.0; 8]);
+            for c in 0..8 {
+                let low = smaller(lo[c] * inverse_min[c], lo[c] * inverse_max[c]);
+                let high = larger(hi[c] * inverse_min[c], hi[c] * inverse_max[c]);
+                (first[c], last[c]) = pixel_range(centre + low, centre + high, start, end);
+            }
+            (first, last)
+        };
+        let columns = range(&offsets[0], &offsets[1], self.centre.x, tile.x0, tile.x1);
+        let rows = range(&offsets[2], &offsets[3], self.centre.y, tile.y0, tile.y1);
         let mut straddling = 0u32;
         for c in (0..8).filter(|&c| !node.is_child_empty(c)) {
             if min_mass[c] > near {
-                let span = |lo: f64, hi: f64, centre: f64, start: u32, end: u32| {
-                    let low = (lo / min_mass[c]).min(lo / max_mass[c]);
-                    let high = (hi / min_mass[c]).max(hi / max_mass[c]);
-                    pixel_range(centre + low, centre + high, start, end)
-                };
-                let [columns, rows] = [
-                    (0, self.centre.x, tile.x0, tile.x1),
-                    (2, self.centre.y, tile.y0, tile.y1),
-                ]
-                .map(|(k, centre, start, end)| {
-                    span(offsets[k][c], offsets[k + 1][c], centre, start, end)
-                });
-                if let Some(pixels) = pixel_rect(columns, rows) {
+                let pixels = pixel_rect((columns.0[c], columns.1[c]), (rows.0[c], rows.1[c]));
+                if let Some(pixels) = pixels {
                     view.in_view |= 1 << c;
                     view.pixels[c] = pixels;
                 }
@@ -301,10 +307,20 @@ struct Packet {
     misses: usize,
 }
 
-/// The larger of two distances, which are never NaN (plain comparisons vectorize; `f64::max`'s
-/// NaN handling does not).
+/// The larger of two values (plain comparisons vectorize; `f64::max`'s NaN handling does not).
+#[inline(always)]
 fn larger(a: f64, b: f64) -> f64 {
     if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+/// The smaller of two values, as [`larger`].
+#[inline(always)]
+fn smaller(a: f64, b: f64) -> f64 {
+    if b < a {
         b
     } else {
         a
