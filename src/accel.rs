@@ -552,10 +552,18 @@ impl InstanceEntry {
     /// Its `f32` tests start at the point of the ray nearest the mesh's centre.
     #[inline(always)]
     fn local_ray(&self, world: &WorldRay) -> PreparedRay {
+        let origin = self.transform.local_from_world_point(world.origin);
+        self.local_ray_from(origin, world.direction, world.near)
+    }
+
+    /// [`InstanceEntry::local_ray`] of a ray from `local_origin` (its origin already in instance
+    /// space, shared by a packet's rays) along the world `direction`.
+    #[inline(always)]
+    fn local_ray_from(&self, local_origin: DVec3, direction: DVec3, near: f32) -> PreparedRay {
         PreparedRay::towards(
-            self.transform.local_from_world_point(world.origin),
-            self.transform.local_from_world_vector(world.direction),
-            world.near,
+            local_origin,
+            self.transform.local_from_world_vector(direction),
+            near,
             self.centre,
         )
     }

@@ -5,7 +5,7 @@
 //! against the rays whose pixel centres fall in its projected bounding box. Every ray/triangle test
 //! is the single-ray watertight test, so the hits are the same as single-ray traversal's.
 
-use super::{triangle::PreparedRay, Accel, Blas, Hit, InstanceEntry, WorldRay};
+use super::{triangle::PreparedRay, Accel, Blas, Hit, InstanceEntry};
 use crate::camera::Camera;
 use crate::film::Tile;
 use crate::transform::InstanceTransform;
@@ -414,8 +414,10 @@ impl Packet {
 /// a stamp per ray tells whether its entry belongs to the current visit, so nothing is cleared.
 struct LocalRays {
     rays: [Option<PreparedRay>; MAX_RAYS],
-    stamps: [u32; MAX_RAYS],
-    visit: u32,
+    stamps: [u64; MAX_RAYS],
+    visit: u64,
+    /// The eye in the visited instance's space, shared by the packet's rays.
+    origin: DVec3,
 }
 
 impl LocalRays {
@@ -424,20 +426,24 @@ impl LocalRays {
             rays: [None; MAX_RAYS],
             stamps: [0; MAX_RAYS],
             visit: 0,
+            origin: DVec3::ZERO,
         }
     }
 
-    fn next_instance(&mut self) {
+    /// Starts the visit of an instance in whose space the eye is at `origin`.
+    fn next_instance(&mut self, origin: DVec3) {
         self.visit += 1;
+        self.origin = origin;
     }
 
+    /// Ray `k` in the visited instance's space, `make(origin)` on its first use there.
     #[inline(always)]
-    fn get(&mut self, k: usize, make: impl FnOnce() -> PreparedRay) -> &PreparedRay {
+    fn get(&mut self, k: usize, make: impl FnOnce(DVec3) -> PreparedRay) -> &PreparedRay {
         if self.stamps[k] != self.visit {
-            self.rays[k] = None;
+            self.rays[k] = Some(make(self.origin));
             self.stamps[k] = self.visit;
         }
-        self.rays[k].get_or_insert_with(make)
+        self.rays[k].as_ref().expect("made on first use")
     }
 }
 
@@ -600,7 +606,8 @@ impl Accel {
                     let instance = self.tlas.primitive_indices[slot];
                     let entry = &self.instances[instance as usize];
                     let local = bounds.to_local(&entry.transform);
-                    local_rays.next_instance();
+                    local_rays
+                        .next_instance(entry.transform.local_from_world_point(camera.position));
                     let blas = &self.blases[entry.blas];
                     traverse(
                         &blas.bvh,
@@ -664,12 +671,8 @@ fn test_triangle(
     };
     for (i, j) in pixels.pixels() {
         let k = packet.index(i, j);
-        let ray = local_rays.get(k, || {
-            entry.local_ray(&WorldRay {
-                origin: camera.position,
-                direction: camera.pixel_ray_direction(i, j),
-                near: bounds.near,
-            })
+        let ray = local_rays.get(k, |origin| {
+            entry.local_ray_from(origin, camera.pixel_ray_direction(i, j), bounds.near)
         });
         let t_max = packet.hit(k).map_or(f32::INFINITY, Hit::triangle_t_max);
         if let Some(hit) = blas.hit(ray, vertices, slot, instance, t_max) {
