@@ -19,12 +19,19 @@ pub enum Kernel {
 
 impl Kernel {
     /// The kernel of this process: x86-64-v3 where the CPU has it, unless the environment variable
-    /// `QUATRACE_KERNEL` is `baseline`.
+    /// `QUATRACE_KERNEL` is `baseline`. Any other value of it is ignored with a warning.
     pub fn detected() -> Kernel {
         static KERNEL: OnceLock<Kernel> = OnceLock::new();
         *KERNEL.get_or_init(|| {
-            let forced_baseline =
-                std::env::var_os("QUATRACE_KERNEL").is_some_and(|v| v == "baseline");
+            let requested = std::env::var_os("QUATRACE_KERNEL");
+            let forced_baseline = requested.as_ref().is_some_and(|v| v == "baseline");
+            if let Some(value) = requested.filter(|v| v != "baseline" && !v.is_empty()) {
+                eprintln!(
+                    "warning: QUATRACE_KERNEL={} is ignored (`baseline` is the only value it \
+                     takes); using the kernel the CPU supports",
+                    value.to_string_lossy()
+                );
+            }
             if !forced_baseline && has_x86_v3() {
                 Kernel::X86V3
             } else {

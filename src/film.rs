@@ -189,7 +189,8 @@ pub struct TileWriter<'a> {
 }
 
 impl TileWriter<'_> {
-    /// Sets pixel `(i, j)`, which must lie in the writer's tile.
+    /// Sets pixel `(i, j)`, which must lie in the writer's tile. (Not `fill` of one pixel: its
+    /// run-length writes cost the depth-only trace ~5 ms a frame.)
     #[inline]
     pub fn set(&mut self, i: u32, j: u32, sample: &Sample) {
         let t = self.tile;

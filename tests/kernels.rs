@@ -68,19 +68,21 @@ fn cpu_has_x86_v3() -> bool {
         })
 }
 
+/// The kernel a run on this CPU should report.
+fn expected_kernel() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    if cpu_has_x86_v3() {
+        return "x86-64-v3";
+    }
+    "baseline"
+}
+
 #[test]
 fn both_kernels_write_identical_files_on_every_scene() {
     let dir = tempfile::tempdir().unwrap();
     let scenes = scene_files();
     assert!(scenes.len() >= 10, "{} scenes", scenes.len());
-    #[cfg(target_arch = "x86_64")]
-    let expected = if cpu_has_x86_v3() {
-        "x86-64-v3"
-    } else {
-        "baseline"
-    };
-    #[cfg(not(target_arch = "x86_64"))]
-    let expected = "baseline";
+    let expected = expected_kernel();
     for scene in &scenes {
         for method in ["render", "raster"] {
             let (detected, kernel) = render(dir.path(), method, scene, None);
@@ -94,4 +96,30 @@ fn both_kernels_write_identical_files_on_every_scene() {
             );
         }
     }
+}
+
+/// A value of `QUATRACE_KERNEL` other than `baseline` is not silently taken for one: the run warns
+/// and uses the kernel the CPU supports.
+#[test]
+fn an_unknown_kernel_name_is_warned_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_quatrace"))
+        .args([
+            "render", "--width", "32", "--height", "18", "--quiet", "-o", "k.exr",
+        ])
+        .args(["--stats", "k.json"])
+        .env("QUATRACE_KERNEL", "scalar")
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("QUATRACE_KERNEL=scalar is ignored"),
+        "{stderr}"
+    );
+    let stats: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("k.json")).unwrap()).unwrap();
+    let expected = expected_kernel();
+    assert_eq!(stats["kernel"], expected);
 }

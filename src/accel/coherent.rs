@@ -440,10 +440,11 @@ impl LocalRays {
     #[inline(always)]
     fn get(&mut self, k: usize, make: impl FnOnce(DVec3) -> PreparedRay) -> &PreparedRay {
         if self.stamps[k] != self.visit {
-            self.rays[k] = Some(make(self.origin));
+            self.rays[k] = None;
             self.stamps[k] = self.visit;
         }
-        self.rays[k].as_ref().expect("made on first use")
+        let origin = self.origin;
+        self.rays[k].get_or_insert_with(|| make(origin))
     }
 }
 
