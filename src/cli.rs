@@ -6,18 +6,21 @@ use crate::accel::{Accel, BvhQuality};
 use crate::depth_check::{
     compare, write_diff_exr, write_heatmap, Comparison, DEFAULT_COVERAGE_TOL, DEFAULT_REL_TOL,
 };
-use crate::film::{Channel, ChannelSet, Compression, ExrOptions, Film, Layout};
+use crate::farm::ImageIdentity;
+use crate::film::{Channel, ChannelSet, Compression, ExrOptions, Film, Layout, Tile};
 use crate::lighting::Lighting;
 use crate::memory;
 use crate::outputs::{check_output_location, check_outputs, OutputFile};
-use crate::raster::rasterize;
-use crate::render::render;
+use crate::raster::{rasterize, rasterize_window};
+use crate::render::{render, render_window};
 use crate::scene::{LoadBudget, Scene, MAX_IMAGE_SIDE, MAX_SAMPLES_PER_PIXEL};
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+mod farm;
 
 const CONVENTIONS: &str = "\
 Camera convention: right-handed, glTF/OpenGL style. A camera is a position E and a unit quaternion
@@ -64,6 +67,18 @@ enum Command {
     /// pixel. Exits 0 when the paths agree within the tolerances, 3 when they do not.
     #[command(after_long_help = CONVENTIONS)]
     DepthCheck(CheckArgs),
+
+    /// Assemble parts of one image (render or raster with --crop or --tile) into the whole EXR.
+    ///
+    /// The result is the same file, byte for byte, as the whole render with the same options. Parts
+    /// are refused (exit 2, naming the files) when they overlap, leave a gap, come from different
+    /// scenes, frames or options (their headers' image_hash differ), or were not written by
+    /// quatrace.
+    Merge(farm::MergeArgs),
+
+    /// Hand a frame range, split into bands, to a render farm's scheduler.
+    #[command(subcommand)]
+    Farm(farm::FarmCommand),
 
     /// Measure BVH build, primary-ray trace and raster on procedural scenes or scene files.
     ///
@@ -182,6 +197,22 @@ struct OutputArgs {
     /// OUT_BBBB.exr (and likewise every other output), instead of one image into OUT.exr.
     #[arg(long, value_name = "A..B", value_parser = frame_range, conflicts_with = "frame")]
     frames: Option<(i64, i64)>,
+
+    /// Render only the pixels [X0, X1) × [Y0, Y1) (from the top-left corner, inside the image):
+    /// an EXR whose data window is the crop and whose display window the whole image, each pixel
+    /// the same as in the whole render. `quatrace merge` assembles such parts.
+    #[arg(long, value_name = "X0,Y0,X1,Y1", value_parser = crate::farm::parse_crop)]
+    crop: Option<Tile>,
+
+    /// Render only the K-th (from 0, top first) of N near-equal horizontal bands (as --crop).
+    #[arg(long, value_name = "K/N", value_parser = crate::farm::Band::parse, conflicts_with = "crop")]
+    tile: Option<crate::farm::Band>,
+
+    /// Skip a frame whose EXR already exists and is this very image: its header's image_hash
+    /// (scene, files, options) and window match this run's, and it reads back whole. A farm's
+    /// retried or requeued task so never redoes finished work.
+    #[arg(long)]
+    skip_existing: bool,
 
     /// The EXR channels to compute and write, comma-separated: R G B A Z N.X N.Y N.Z
     /// id.instance id.primitive distance, with N and id for their groups [default: all but
@@ -360,13 +391,17 @@ pub fn main() -> i32 {
         Command::Render(args) => run_image(&args, Method::RayTrace),
         Command::Raster(args) => run_image(&args, Method::Rasterize),
         Command::DepthCheck(args) => run_check(&args),
+        Command::Merge(args) => farm::run_merge(&args),
+        Command::Farm(command) => farm::run_farm(&command),
         Command::Bench(args) => run_bench(&args),
     };
     match result {
         Ok(()) => 0,
         Err(e) => {
             eprintln!("error: {e:#}");
-            if e.downcast_ref::<UsageError>().is_some() {
+            if e.downcast_ref::<UsageError>().is_some()
+                || e.downcast_ref::<crate::farm::merge::MergeError>().is_some()
+            {
                 2
             } else if e.downcast_ref::<Disagreement>().is_some() {
                 3
@@ -616,8 +651,14 @@ fn progress_bar(quiet: bool, what: &str) -> ProgressBar {
     )
 }
 
-/// Makes the image of `channels` by `method`.
-fn make_image(scene: &Scene, method: Method, input: &SceneArgs, channels: ChannelSet) -> Image {
+/// Makes the image of `channels` by `method`, of the pixels of `window` only if given.
+fn make_image(
+    scene: &Scene,
+    method: Method,
+    input: &SceneArgs,
+    channels: ChannelSet,
+    window: Option<Tile>,
+) -> Image {
     let quiet = input.quiet;
     match method {
         Method::RayTrace => {
@@ -630,7 +671,10 @@ fn make_image(scene: &Scene, method: Method, input: &SceneArgs, channels: Channe
             }
             let progress = progress_bar(quiet, "tracing");
             let start = Instant::now();
-            let film = render(scene, &accel, &progress, channels);
+            let film = match window {
+                Some(window) => render_window(scene, &accel, &progress, channels, window),
+                None => render(scene, &accel, &progress, channels),
+            };
             progress.finish_and_clear();
             Image {
                 film,
@@ -643,7 +687,10 @@ fn make_image(scene: &Scene, method: Method, input: &SceneArgs, channels: Channe
         Method::Rasterize => {
             let progress = progress_bar(quiet, "rasterizing");
             let start = Instant::now();
-            let film = rasterize(scene, &progress, channels);
+            let film = match window {
+                Some(window) => rasterize_window(scene, &progress, channels, window),
+                None => rasterize(scene, &progress, channels),
+            };
             progress.finish_and_clear();
             Image {
                 film,
@@ -709,6 +756,8 @@ fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
              samples per pixel are render's"
         );
     }
+    let (width, height) = (scene.camera.width, scene.camera.height);
+    let window = image_window(args, width, height)?;
     let image = ImageJob {
         args,
         method,
@@ -716,6 +765,9 @@ fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
         computed,
         load_ms,
         memory_estimate_mib: memory_estimate as f64 / (1u64 << 20) as f64,
+        identity: ImageIdentity::of_inputs(&scene, args.input.scene.is_none())?,
+        window: window.unwrap_or(Tile::full(width, height)),
+        cropped: window.is_some(),
     };
     match args.frames {
         None => image.render_frame(&scene, &outputs),
@@ -724,6 +776,24 @@ fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
             image.render_frame(&scene, &outputs.for_frame(frame))
         }),
     }
+}
+
+/// The window `--crop` or `--tile` asks for in a `width × height` image, checked.
+fn image_window(args: &OutputArgs, width: u32, height: u32) -> Result<Option<Tile>> {
+    if let Some(crop) = args.crop {
+        crate::farm::check_window(crop, width, height)
+            .map_err(|m| usage(format!("--crop {crop}: {m}")))?;
+        return Ok(Some(crop));
+    }
+    let Some(band) = args.tile else {
+        return Ok(None);
+    };
+    band.window(width, height).map(Some).ok_or_else(|| {
+        usage(format!(
+            "--tile {}/{}: the image has only {height} rows, fewer than the {} bands asked for",
+            band.index, band.count, band.count
+        ))
+    })
 }
 
 /// What `render` and `raster` make of each frame: the flags, the method, the EXR's options and
@@ -736,13 +806,68 @@ struct ImageJob<'a> {
     load_ms: f64,
     /// What [`memory::estimate`] expected the run to need, in MiB.
     memory_estimate_mib: f64,
+    /// The scene's files, hashed for each frame's image hash.
+    identity: ImageIdentity,
+    /// The pixels rendered: the whole image unless `cropped` (`--crop`, `--tile`).
+    window: Tile,
+    cropped: bool,
 }
 
 impl ImageJob<'_> {
+    /// The hash of the image of the scene as posed ([`ImageIdentity`]): of everything that
+    /// changes its pixels.
+    fn image_hash(&self, scene: &Scene) -> String {
+        let exr = &self.exr;
+        let settings = format!(
+            "method = {:?}\nwidth = {}\nheight = {}\n{}spp = {}\n\
+             channels = {}\nlayout = {}\nmiss_value = {:?}\ncompression = {:?}\nhalf = {}\n",
+            self.method,
+            scene.camera.width,
+            scene.camera.height,
+            scene.pose(),
+            scene.lighting.samples_per_pixel,
+            exr.channels,
+            exr.layout,
+            exr.miss_value,
+            exr.compression,
+            exr.half,
+        );
+        self.identity.image_hash(&settings)
+    }
+
+    /// Whether `--skip-existing` finds `exr` already holding this image's window (`hash`).
+    fn already_done(&self, exr: &Path, hash: &str) -> bool {
+        if !self.args.skip_existing || !exr.exists() {
+            return false;
+        }
+        match crate::farm::merge::Part::read(exr) {
+            Ok(part) if part.image_hash == hash && part.window == self.window => true,
+            Ok(_) => {
+                eprintln!(
+                    "note: {} exists but is another image or window; rendering it again",
+                    exr.display()
+                );
+                false
+            }
+            Err(e) => {
+                eprintln!("note: {e}; rendering it again");
+                false
+            }
+        }
+    }
+
     /// Makes one image of the scene as posed and writes its outputs.
     fn render_frame(&self, scene: &Scene, outputs: &Outputs) -> Result<()> {
         let (args, method, load_ms) = (self.args, self.method, self.load_ms);
-        let image = make_image(scene, method, &args.input, self.computed);
+        let image_hash = self.image_hash(scene);
+        if self.already_done(&outputs.exr, &image_hash) {
+            if !args.input.quiet {
+                eprintln!("skipped {}: already this image", outputs.exr.display());
+            }
+            return Ok(());
+        }
+        let window = self.cropped.then_some(self.window);
+        let image = make_image(scene, method, &args.input, self.computed, window);
         let film = image.film;
         let (width, height, covered_pixels) = (film.width, film.height, film.covered_pixels());
 
@@ -753,7 +878,7 @@ impl ImageJob<'_> {
         if let Some(depth_png) = &outputs.depth_png {
             film.write_depth_png(depth_png)?;
         }
-        film.write_exr(&outputs.exr, &scene.camera, &self.exr)?;
+        film.write_exr(&outputs.exr, &scene.camera, &self.exr, &image_hash)?;
         let write_ms = milliseconds(start);
 
         // Camera rays: one per pixel for the rasterizer and for the ray tracer's depth, more when the
@@ -857,8 +982,8 @@ fn run_check(args: &CheckArgs) -> Result<()> {
     // Only depths are compared: the lights and samples of colour would be wasted work.
     scene.lighting = Lighting::default();
     let depths = ChannelSet::of(&[Channel::A, Channel::Z]);
-    let ray = make_image(&scene, Method::RayTrace, &args.input, depths);
-    let raster = make_image(&scene, Method::Rasterize, &args.input, depths);
+    let ray = make_image(&scene, Method::RayTrace, &args.input, depths, None);
+    let raster = make_image(&scene, Method::Rasterize, &args.input, depths, None);
     let comparison = compare(&ray.film, &raster.film);
     let pass = comparison.passes(args.rel_tol, args.coverage_tol);
     println!("{}", comparison.report(args.rel_tol, args.coverage_tol));

@@ -148,6 +148,7 @@ pub fn write_diff_exr(ray: &Film, raster: &Film, path: &Path) -> Result<()> {
     let rel = per_pixel(&relative_error);
     write_exr_channels(
         path,
+        ray.window,
         (ray.width, ray.height),
         [
             ("ray.Z", ray.z.clone()),

@@ -19,8 +19,12 @@ use std::sync::{Mutex, MutexGuard};
 /// computed and is empty.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Film {
+    /// The film's own size: that of [`Film::window`].
     pub width: u32,
     pub height: u32,
+    /// Where the film lies in the camera's image (all of it, unless `--crop` or `--tile` chose
+    /// part): OpenEXR's data window, whose display window is the camera's image.
+    pub window: Tile,
     /// The channels computed.
     pub channels: ChannelSet,
     pub r: Vec<f32>,
@@ -89,19 +93,56 @@ impl Tile {
 
     /// Number of pixels.
     pub fn pixel_count(self) -> usize {
-        ((self.x1 - self.x0) * (self.y1 - self.y0)) as usize
+        (self.width() * self.height()) as usize
+    }
+
+    /// The whole of a `width × height` image.
+    pub fn full(width: u32, height: u32) -> Self {
+        Self {
+            x0: 0,
+            y0: 0,
+            x1: width,
+            y1: height,
+        }
+    }
+
+    pub fn width(self) -> u32 {
+        self.x1 - self.x0
+    }
+
+    pub fn height(self) -> u32 {
+        self.y1 - self.y0
+    }
+
+    /// Whether the two share a pixel.
+    pub fn overlaps(self, other: Tile) -> bool {
+        self.x0 < other.x1 && other.x0 < self.x1 && self.y0 < other.y1 && other.y0 < self.y1
+    }
+
+    /// Whether every pixel of `other` is one of this tile's.
+    pub fn contains(self, other: Tile) -> bool {
+        self.x0 <= other.x0 && other.x1 <= self.x1 && self.y0 <= other.y0 && other.y1 <= self.y1
     }
 }
 
-/// The tiles covering a `width × height` image, row-major.
-pub fn tiles(width: u32, height: u32) -> Vec<Tile> {
-    (0..height.div_ceil(TILE))
+impl std::fmt::Display for Tile {
+    /// As `--crop` takes it: `X0,Y0,X1,Y1`.
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(f, "{},{},{},{}", self.x0, self.y0, self.x1, self.y1)
+    }
+}
+
+/// The tiles covering `window` of an image, row-major: the image's grid of [`TILE`]-sided squares
+/// from its top-left corner, cut to the window (so that a pixel is rendered in the same tile of
+/// the grid whatever the window).
+pub fn tiles(window: Tile) -> Vec<Tile> {
+    (window.y0 / TILE..window.y1.div_ceil(TILE))
         .flat_map(|ty| {
-            (0..width.div_ceil(TILE)).map(move |tx| Tile {
-                x0: tx * TILE,
-                y0: ty * TILE,
-                x1: ((tx + 1) * TILE).min(width),
-                y1: ((ty + 1) * TILE).min(height),
+            (window.x0 / TILE..window.x1.div_ceil(TILE)).map(move |tx| Tile {
+                x0: (tx * TILE).max(window.x0),
+                y0: (ty * TILE).max(window.y0),
+                x1: ((tx + 1) * TILE).min(window.x1),
+                y1: ((ty + 1) * TILE).min(window.y1),
             })
         })
         .collect()
@@ -148,7 +189,7 @@ impl<T: Copy> Plane<T> {
 
 /// Every plane of a film, written in place by [`TileWriter`]s of disjoint tiles.
 struct Planes {
-    width: usize,
+    window: Tile,
     r: Plane<f32>,
     g: Plane<f32>,
     b: Plane<f32>,
@@ -165,10 +206,17 @@ struct Planes {
 unsafe impl Sync for Planes {}
 
 impl Planes {
+    /// The index in each plane of image pixel `(i, j)`, which lies in the window.
+    #[inline(always)]
+    fn index(&self, i: u32, j: u32) -> usize {
+        let w = self.window;
+        (j - w.y0) as usize * w.width() as usize + (i - w.x0) as usize
+    }
+
     fn of(film: &mut Film) -> Self {
         let [nx, ny, nz] = &mut film.normal;
         Self {
-            width: film.width as usize,
+            window: film.window,
             r: Plane::of(&mut film.r),
             g: Plane::of(&mut film.g),
             b: Plane::of(&mut film.b),
@@ -199,7 +247,7 @@ impl TileWriter<'_> {
             "pixel ({i}, {j}) outside {t:?}"
         );
         let p = self.planes;
-        let k = j as usize * p.width + i as usize;
+        let k = p.index(i, j);
         let [r, g, b] = sample.rgb;
         // SAFETY: the pixel lies in this writer's tile, which no other writer shares
         // (`Film::from_tiles`), and the film outlives the writer.
@@ -229,7 +277,7 @@ impl TileWriter<'_> {
         let n = (pixels.x1 - pixels.x0) as usize;
         let [r, g, b] = sample.rgb;
         for j in pixels.y0..pixels.y1 {
-            let k = j as usize * p.width + pixels.x0 as usize;
+            let k = p.index(pixels.x0, j);
             // SAFETY: the pixels lie in this writer's tile, which no other writer shares
             // (`Film::from_tiles`), and the film outlives the writer.
             unsafe {
@@ -250,15 +298,16 @@ impl TileWriter<'_> {
 }
 
 impl Film {
-    /// A film of `width × height` pixels holding `channels`, all zero (each is written before
+    /// A film of the pixels of `window` holding `channels`, all zero (each is written before
     /// use); the other channels are empty.
-    fn zeroed(width: u32, height: u32, channels: ChannelSet) -> Self {
-        let pixels = width as usize * height as usize;
+    fn zeroed(window: Tile, channels: ChannelSet) -> Self {
+        let pixels = window.pixel_count();
         let channel = |c: Channel| vec![0.0; if channels.contains(c) { pixels } else { 0 }];
         let ids = |c: Channel| vec![0; if channels.contains(c) { pixels } else { 0 }];
         Self {
-            width,
-            height,
+            width: window.width(),
+            height: window.height(),
+            window,
             channels,
             r: channel(Channel::R),
             g: channel(Channel::G),
@@ -276,22 +325,22 @@ impl Film {
         }
     }
 
-    /// Renders tile by tile in parallel: `render_tile(tile, writer)` sets every pixel of its tile
+    /// Renders `window` of an image tile by tile in parallel ([`tiles`]): `render_tile(tile,
+    /// writer)` sets every pixel of its tile
     /// through `writer`, straight into the film's planes (allocated once, untouched until then so
     /// that their pages are first touched by the threads that fill them), of which only
     /// `channels` exist. The result does not depend on the thread count. `progress` advances once
     /// per tile.
     pub fn from_tiles(
-        width: u32,
-        height: u32,
+        window: Tile,
         channels: ChannelSet,
         progress: &indicatif::ProgressBar,
         render_tile: impl Fn(Tile, &mut TileWriter) + Sync,
     ) -> Self {
         use rayon::prelude::*;
-        let tiles = tiles(width, height);
+        let tiles = tiles(window);
         progress.set_length(tiles.len() as u64);
-        let mut film = Self::zeroed(width, height, channels);
+        let mut film = Self::zeroed(window, channels);
         let planes = Planes::of(&mut film);
         tiles.par_iter().for_each(|&tile| {
             render_tile(
@@ -310,7 +359,8 @@ impl Film {
     pub fn from_samples(width: u32, height: u32, samples: &[Sample]) -> Self {
         assert_eq!(samples.len(), width as usize * height as usize);
         let progress = indicatif::ProgressBar::hidden();
-        Self::from_tiles(width, height, ChannelSet::ALL, &progress, |tile, writer| {
+        let window = Tile::full(width, height);
+        Self::from_tiles(window, ChannelSet::ALL, &progress, |tile, writer| {
             for (i, j) in tile.pixels() {
                 writer.set(i, j, &samples[(j * width + i) as usize]);
             }
@@ -363,8 +413,15 @@ impl Film {
     /// Writes `options.channels` (which the film must hold) under the names of `options.layout`
     /// as 32-bit floats (halves for colour, coverage and normals with `options.half`) and 32-bit
     /// uints (ids), compressed as `options.compression`, with `camera` and the options in the
-    /// header ([`camera_attributes`]), atomically; the channels move into the encoder uncopied.
-    pub fn write_exr(mut self, path: &Path, camera: &Camera, options: &ExrOptions) -> Result<()> {
+    /// header with `image_hash` and the film's window ([`camera_attributes`]), atomically; the
+    /// channels move into the encoder uncopied.
+    pub fn write_exr(
+        mut self,
+        path: &Path,
+        camera: &Camera,
+        options: &ExrOptions,
+        image_hash: &str,
+    ) -> Result<()> {
         let channels = options
             .channels
             .iter()
@@ -376,9 +433,10 @@ impl Film {
             .collect();
         write_exr_channels(
             path,
-            (self.width, self.height),
+            self.window,
+            (camera.width, camera.height),
             channels,
-            camera_attributes(camera, options),
+            camera_attributes(camera, options, image_hash, self.window),
             options.compression,
         )
     }
@@ -438,11 +496,14 @@ fn with_misses_as(mut values: Vec<f32>, miss_value: f32) -> Vec<f32> {
     values
 }
 
-/// Writes named channels (each `width × height`, row-major) as one scanline OpenEXR layer with
-/// `attributes`, compressed as `compression` (scanlines in increasing order), atomically.
+/// Writes named channels (each of the pixels of `window`, row-major) as one scanline OpenEXR
+/// layer whose data window is `window` and whose display window is the `display` size's whole
+/// image, with `attributes`, compressed as `compression` (scanlines in increasing order),
+/// atomically.
 pub fn write_exr_channels(
     path: &Path,
-    (width, height): (u32, u32),
+    window: Tile,
+    (display_width, display_height): (u32, u32),
     channels: Vec<(&str, FlatSamples)>,
     mut attributes: LayerAttributes,
     compression: Compression,
@@ -459,14 +520,16 @@ pub fn write_exr_channels(
         })
         .collect::<Vec<_>>();
     attributes.software_name = Some(Text::from("quatrace"));
+    attributes.layer_position = Vec2(window.x0 as i32, window.y0 as i32);
     let layer = Layer::new(
-        (width as usize, height as usize),
+        (window.width() as usize, window.height() as usize),
         attributes,
         compression.encoding(),
         AnyChannels::sort(SmallVec::from_vec(list)),
     );
     write_atomically(path, |tmp| {
-        Image::from_layer(layer)
+        let display = (display_width as usize, display_height as usize);
+        Image::new(ImageAttributes::with_size(display), layer)
             .write()
             .to_file(tmp)
             .map_err(|e| match e {
@@ -534,10 +597,17 @@ fn miss_values(miss_value: f32) -> String {
 /// float, see [`world_to_camera`] and [`world_to_ndc`]) and the text attribute `quatrace.camera`:
 /// TOML in the scene file's `[camera]` syntax, exact to the last bit (`position`, `rotation` as
 /// `[x, y, z, w]`, `fov_y_deg`, `theta_deg`), plus `width`, `height`, `depth` (which depth `Z` is),
-/// `miss` (what a missed pixel holds), `miss_value` (that of `Z` and `distance`, a TOML float) and
-/// `layout` (whose channel names the file uses). One attribute rather than several, because the
-/// encoder writes extra attributes in hash order and the files must be identical run to run.
-pub fn camera_attributes(camera: &Camera, options: &ExrOptions) -> LayerAttributes {
+/// `miss` (what a missed pixel holds), `miss_value` (that of `Z` and `distance`, a TOML float),
+/// `layout` (whose channel names the file uses), `image_hash` (of the scene, its files and the
+/// options that change pixels: [`crate::farm::ImageIdentity`]) and `window` (`[x0, y0, x1, y1]`,
+/// the pixels the file holds). One attribute rather than several, because the encoder writes
+/// extra attributes in hash order and the files must be identical run to run.
+pub fn camera_attributes(
+    camera: &Camera,
+    options: &ExrOptions,
+    image_hash: &str,
+    window: Tile,
+) -> LayerAttributes {
     use exr::meta::attribute::{AttributeValue, Text};
     let mut attributes = LayerAttributes {
         world_to_camera: Some(imath_matrix(world_to_camera(camera))),
@@ -548,7 +618,7 @@ pub fn camera_attributes(camera: &Camera, options: &ExrOptions) -> LayerAttribut
     let toml = format!(
         "position = [{:?}, {:?}, {:?}]\nrotation = [{:?}, {:?}, {:?}, {:?}]\nfov_y_deg = {:?}\n\
          theta_deg = {:?}\nwidth = {}\nheight = {}\ndepth = \"{DEPTH_DEFINITION}\"\n\
-         miss = \"{}\"\nmiss_value = {:?}\nlayout = \"{}\"\n",
+         miss = \"{}\"\nmiss_value = {:?}\nlayout = \"{}\"\n{}",
         e.x,
         e.y,
         e.z,
@@ -563,6 +633,7 @@ pub fn camera_attributes(camera: &Camera, options: &ExrOptions) -> LayerAttribut
         miss_values(options.miss_value),
         options.miss_value,
         options.layout,
+        crate::farm::part_lines(image_hash, window),
     );
     attributes.other.insert(
         Text::from("quatrace.camera"),

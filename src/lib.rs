@@ -17,6 +17,7 @@ pub mod camera;
 pub mod cli;
 pub mod cpu;
 pub mod depth_check;
+pub mod farm;
 pub mod film;
 pub mod lighting;
 pub mod memory;

@@ -335,14 +335,25 @@ impl Fragment {
 /// The result is independent of triangle and thread order: coverage follows the fill rule and each
 /// pixel keeps the least `(mass, instance, primitive)`.
 pub fn rasterize(scene: &Scene, progress: &ProgressBar, channels: ChannelSet) -> Film {
+    let image = Tile::full(scene.camera.width, scene.camera.height);
+    rasterize_window(scene, progress, channels, image)
+}
+
+/// [`rasterize`] of only the pixels of `window` (`--crop`, `--tile`): each is the same, bit for
+/// bit, as in the whole image.
+pub fn rasterize_window(
+    scene: &Scene,
+    progress: &ProgressBar,
+    channels: ChannelSet,
+    window: Tile,
+) -> Film {
     let camera = &scene.camera;
     let pieces = setup(scene);
     let bins = bin(&pieces, camera.width, camera.height);
     let tiles_across = camera.width.div_ceil(TILE) as usize;
     let shader = Shader::new(scene, channels);
     Film::from_tiles(
-        camera.width,
-        camera.height,
+        window,
         channels,
         progress,
         |tile, writer| {

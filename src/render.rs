@@ -2,7 +2,7 @@
 //! with a headlight, with planar depth `Z = t/sinθ` (docs/math.md).
 
 use crate::accel::Accel;
-use crate::film::{Channel, ChannelSet, Film, Sample};
+use crate::film::{Channel, ChannelSet, Film, Sample, Tile};
 use crate::lighting::Tracer;
 use crate::scene::{Mesh, Scene};
 use glam::{DMat3, DVec3, Vec3};
@@ -14,13 +14,25 @@ use indicatif::ProgressBar;
 /// for. Each pixel depends on nothing but its own ray, so the image is bit-identical at any thread
 /// count. `progress` advances once per tile.
 pub fn render(scene: &Scene, accel: &Accel, progress: &ProgressBar, channels: ChannelSet) -> Film {
+    let image = Tile::full(scene.camera.width, scene.camera.height);
+    render_window(scene, accel, progress, channels, image)
+}
+
+/// [`render`] of only the pixels of `window` (`--crop`, `--tile`): each is the same, bit for bit,
+/// as in the whole image.
+pub fn render_window(
+    scene: &Scene,
+    accel: &Accel,
+    progress: &ProgressBar,
+    channels: ChannelSet,
+    window: Tile,
+) -> Film {
     let camera = &scene.camera;
     let shader = Shader::new(scene, channels);
     let tracer = (channels.has_color() && scene.lighting.traces_single_rays())
         .then(|| Tracer::new(scene, accel, &shader));
     Film::from_tiles(
-        camera.width,
-        camera.height,
+        window,
         channels,
         progress,
         |tile, writer| {

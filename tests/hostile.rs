@@ -16,7 +16,7 @@ fn render_bytes(dir: &Path, scene: &str, out: &str) -> Vec<u8> {
             "render", scene, "-q", "-o", out, "--width", "48", "--height", "32",
         ],
     );
-    fs::read(dir.join(out)).unwrap()
+    without_image_hash(fs::read(dir.join(out)).unwrap())
 }
 
 /// A UTF-8 byte-order mark before an OBJ (plain, or with materials), an MTL or a TOML scene is not

@@ -459,7 +459,7 @@ fn packets_equal_single_rays_on_every_scene() {
         let accel = Accel::build(&scene, BvhQuality::Fast.settings());
         let camera = &scene.camera;
         let mut compared = 0;
-        for tile in crate::film::tiles(camera.width, camera.height) {
+        for tile in crate::film::tiles(crate::film::Tile::full(camera.width, camera.height)) {
             let mut pixels = Vec::new();
             accel.trace_primary(camera, tile, |hits| {
                 let mut any = false;

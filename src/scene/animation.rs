@@ -29,13 +29,16 @@ impl Track {
 
     /// The position and rotation at `frame`: before the first key and after the last, the nearest
     /// key holds; between keys `a` and `b`, with `u = (frame − a.frame)/(b.frame − a.frame)`, the
-    /// position is `(1 − u)·a + u·b` and the rotation `Slerp(a, b, u)`.
+    /// position is `(1 − u)·a + u·b` and the rotation `Slerp(a, b, u)`; at a key's frame, that
+    /// key exactly (a slerp at `u = 0` may round it by an ulp, and a frame's pose decides its image
+    /// hash).
     pub fn at(&self, frame: f64) -> (DVec3, Quaternion) {
         let after = self.keys.partition_point(|k| k.frame <= frame);
         let pose = |k: &Key| (k.position, k.rotation);
         match after {
             0 => pose(&self.keys[0]),
             n if n == self.keys.len() => pose(&self.keys[n - 1]),
+            n if self.keys[n - 1].frame == frame => pose(&self.keys[n - 1]),
             n => {
                 let (a, b) = (&self.keys[n - 1], &self.keys[n]);
                 let u = (frame - a.frame) / (b.frame - a.frame);

@@ -404,6 +404,21 @@ impl Scene {
         }
     }
 
+    /// What [`Scene::set_frame`] changes, exactly (`f64`s printed to round-trip): the camera and
+    /// the animated instances' poses. Two frames with the same pose make the same image.
+    pub fn pose(&self) -> String {
+        let c = &self.camera;
+        let mut pose = format!(
+            "camera = {:?} {:?} {:?} {:?}\n",
+            c.position, c.orientation, c.fov_y, c.theta
+        );
+        for (index, _) in &self.animation.instances {
+            let t = &self.instances[*index].transform;
+            pose += &format!("instance {index} = {:?} {:?}\n", t.translation, t.rotation);
+        }
+        pose
+    }
+
     /// Total triangles over all instances (what the renderer sees).
     pub fn instanced_triangle_count(&self) -> usize {
         self.instances
