@@ -195,7 +195,7 @@ struct OutputArgs {
 
     /// Render the key-frame animation's frames A to B (inclusive, integers) into OUT_AAAA.exr …
     /// OUT_BBBB.exr (and likewise every other output), instead of one image into OUT.exr.
-    #[arg(long, value_name = "A..B", value_parser = frame_range, conflicts_with = "frame")]
+    #[arg(long, value_name = "A..B", value_parser = frame_range, conflicts_with = "frame", allow_hyphen_values = true)]
     frames: Option<(i64, i64)>,
 
     /// Render only the pixels [X0, X1) × [Y0, Y1) (from the top-left corner, inside the image):

@@ -14,7 +14,9 @@ use std::io::Read;
 pub fn parse_crop(text: &str) -> Result<Tile, String> {
     let numbers: Vec<Option<u32>> = text.split(',').map(|s| s.trim().parse().ok()).collect();
     match numbers[..] {
-        [Some(x0), Some(y0), Some(x1), Some(y1)] if x0 < x1 && y0 < y1 => Ok(Tile { x0, y0, x1, y1 }),
+        [Some(x0), Some(y0), Some(x1), Some(y1)] if x0 < x1 && y0 < y1 => {
+            Ok(Tile { x0, y0, x1, y1 })
+        }
         [Some(_), Some(_), Some(_), Some(_)] => Err(format!(
             "'{text}' is empty: X0 < X1 and Y0 < Y1 are needed (the window is [X0, X1) × [Y0, Y1))"
         )),
@@ -41,7 +43,9 @@ impl Band {
             Some((Some(_), Some(count))) => Err(format!(
                 "'{text}': K counts the bands from 0, so it must be below N ({count})"
             )),
-            _ => Err(format!("'{text}' is not K/N (the K-th of N bands, like 0/4)")),
+            _ => Err(format!(
+                "'{text}' is not K/N (the K-th of N bands, like 0/4)"
+            )),
         }
     }
 
@@ -170,7 +174,10 @@ mod tests {
                 }
                 let rows: Vec<u32> = bands.iter().map(|b| b.height()).collect();
                 let (lo, hi) = (rows.iter().min().unwrap(), rows.iter().max().unwrap());
-                assert!(*lo >= 1 && hi - lo <= 1, "{height} rows in {count}: {rows:?}");
+                assert!(
+                    *lo >= 1 && hi - lo <= 1,
+                    "{height} rows in {count}: {rows:?}"
+                );
             }
         }
         assert_eq!(Band { index: 0, count: 5 }.window(8, 4), None);
@@ -184,18 +191,48 @@ mod tests {
         }
         assert_eq!(
             parse_crop("1,2,30,40"),
-            Ok(Tile { x0: 1, y0: 2, x1: 30, y1: 40 })
+            Ok(Tile {
+                x0: 1,
+                y0: 2,
+                x1: 30,
+                y1: 40
+            })
         );
         for bad in ["1,2,1,40", "1,2,30", "1,2,30,40,5", "-1,0,4,4", "a,b,c,d"] {
             assert!(parse_crop(bad).is_err(), "{bad}");
         }
-        assert!(check_window(Tile { x0: 0, y0: 0, x1: 65, y1: 4 }, 64, 48).is_err());
-        assert!(check_window(Tile { x0: 0, y0: 0, x1: 64, y1: 48 }, 64, 48).is_ok());
+        assert!(check_window(
+            Tile {
+                x0: 0,
+                y0: 0,
+                x1: 65,
+                y1: 4
+            },
+            64,
+            48
+        )
+        .is_err());
+        assert!(check_window(
+            Tile {
+                x0: 0,
+                y0: 0,
+                x1: 64,
+                y1: 48
+            },
+            64,
+            48
+        )
+        .is_ok());
     }
 
     #[test]
     fn part_lines_read_back_and_move() {
-        let window = Tile { x0: 3, y0: 4, x1: 50, y1: 60 };
+        let window = Tile {
+            x0: 3,
+            y0: 4,
+            x1: 50,
+            y1: 60,
+        };
         let text = format!("width = 64\n{}", part_lines("ab12", window));
         assert_eq!(parse_part_lines(&text), Some(("ab12".into(), window)));
         let full = Tile::full(64, 64);

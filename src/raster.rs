@@ -352,15 +352,10 @@ pub fn rasterize_window(
     let bins = bin(&pieces, camera.width, camera.height);
     let tiles_across = camera.width.div_ceil(TILE) as usize;
     let shader = Shader::new(scene, channels);
-    Film::from_tiles(
-        window,
-        channels,
-        progress,
-        |tile, writer| {
-            let bin = &bins[(tile.y0 / TILE) as usize * tiles_across + (tile.x0 / TILE) as usize];
-            crate::cpu::dispatch(|| rasterize_tile(&shader, camera, &pieces, bin, tile, writer));
-        },
-    )
+    Film::from_tiles(window, channels, progress, |tile, writer| {
+        let bin = &bins[(tile.y0 / TILE) as usize * tiles_across + (tile.x0 / TILE) as usize];
+        crate::cpu::dispatch(|| rasterize_tile(&shader, camera, &pieces, bin, tile, writer));
+    })
 }
 
 /// The triangles overlapping each tile, row-major over tiles.

@@ -31,37 +31,32 @@ pub fn render_window(
     let shader = Shader::new(scene, channels);
     let tracer = (channels.has_color() && scene.lighting.traces_single_rays())
         .then(|| Tracer::new(scene, accel, &shader));
-    Film::from_tiles(
-        window,
-        channels,
-        progress,
-        |tile, writer| {
-            accel.trace_primary(camera, tile, |hits| {
-                if tracer.is_none() && !hits.any() {
-                    writer.fill(hits.tile(), &Sample::MISS);
-                    return;
+    Film::from_tiles(window, channels, progress, |tile, writer| {
+        accel.trace_primary(camera, tile, |hits| {
+            if tracer.is_none() && !hits.any() {
+                writer.fill(hits.tile(), &Sample::MISS);
+                return;
+            }
+            for (i, j, hit) in hits.iter() {
+                let mut sample = hit.map_or(Sample::MISS, |hit| {
+                    let direction = camera.pixel_ray_direction(i, j);
+                    shader.shade(
+                        hit.instance,
+                        hit.primitive,
+                        || hit.normal,
+                        direction,
+                        hit.mass,
+                    )
+                });
+                // Lights, mirrors and extra samples change the colour only: depth, normal and
+                // ids stay the pixel-centre ray's.
+                if let Some(tracer) = &tracer {
+                    sample.rgb = tracer.pixel_color(i, j, hit.copied()).to_array();
                 }
-                for (i, j, hit) in hits.iter() {
-                    let mut sample = hit.map_or(Sample::MISS, |hit| {
-                        let direction = camera.pixel_ray_direction(i, j);
-                        shader.shade(
-                            hit.instance,
-                            hit.primitive,
-                            || hit.normal,
-                            direction,
-                            hit.mass,
-                        )
-                    });
-                    // Lights, mirrors and extra samples change the colour only: depth, normal and
-                    // ids stay the pixel-centre ray's.
-                    if let Some(tracer) = &tracer {
-                        sample.rgb = tracer.pixel_color(i, j, hit.copied()).to_array();
-                    }
-                    writer.set(i, j, &sample);
-                }
-            })
-        },
-    )
+                writer.set(i, j, &sample);
+            }
+        })
+    })
 }
 
 /// Headlight shading, shared by the ray tracer and the rasterizer so that their images agree

@@ -256,7 +256,9 @@ fn a_mirrored_instance_is_its_negative_scale() {
                 "64",
             ],
         );
-        files.push(without_image_hash(std::fs::read(dir.path().join(out)).unwrap()));
+        files.push(without_image_hash(
+            std::fs::read(dir.path().join(out)).unwrap(),
+        ));
     }
     assert_eq!(files[0], files[1]);
 }

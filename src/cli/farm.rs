@@ -44,7 +44,7 @@ pub struct SlurmArgs {
     scene: PathBuf,
 
     /// The frames to render, A to B inclusive.
-    #[arg(long, value_name = "A..B", value_parser = frame_range)]
+    #[arg(long, value_name = "A..B", value_parser = frame_range, allow_hyphen_values = true)]
     frames: (i64, i64),
 
     /// Horizontal bands per frame, each one task.
@@ -150,7 +150,11 @@ pub fn run_farm(command: &FarmCommand) -> Result<()> {
         mem_per_cpu: args.mem_per_cpu,
     };
     let scripts = job.write_scripts()?;
-    println!("job array ({} tasks): {}", job.task_count(), scripts.render.display());
+    println!(
+        "job array ({} tasks): {}",
+        job.task_count(),
+        scripts.render.display()
+    );
     println!("merge job:            {}", scripts.merge.display());
     if args.submit {
         let (array, merge) = submit(&scripts)?;
@@ -173,15 +177,14 @@ fn check_render_options(args: &SlurmArgs) -> Result<()> {
         .into_iter()
         .map(String::from)
         .chain(args.render_options.iter().cloned());
-    let cli = Cli::try_parse_from(command)
-        .map_err(|e| {
-            let message = e.to_string();
-            let first = message.lines().next().unwrap_or_default();
-            usage(format!(
-                "the render options after --: {}",
-                first.trim_start_matches("error: ")
-            ))
-        })?;
+    let cli = Cli::try_parse_from(command).map_err(|e| {
+        let message = e.to_string();
+        let first = message.lines().next().unwrap_or_default();
+        usage(format!(
+            "the render options after --: {}",
+            first.trim_start_matches("error: ")
+        ))
+    })?;
     let Command::Render(render) = cli.command else {
         unreachable!("parsed as render");
     };

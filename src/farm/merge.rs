@@ -43,15 +43,25 @@ impl Part {
             .all_attributes()
             .pedantic()
             .from_file(path)
-            .map_err(|e| refuse(format!("{name}: not a readable, complete OpenEXR file ({e})")))?;
-        let not_ours = |why: &str| refuse(format!("{name}: not a part written by quatrace ({why})"));
+            .map_err(|e| {
+                refuse(format!(
+                    "{name}: not a readable, complete OpenEXR file ({e})"
+                ))
+            })?;
+        let not_ours =
+            |why: &str| refuse(format!("{name}: not a part written by quatrace ({why})"));
         let mut layers = image.layer_data.into_iter();
         let (Some(layer), None) = (layers.next(), layers.next()) else {
             return Err(not_ours("it has more than one layer"));
         };
         let image = Image::new(image.attributes, layer);
         let layer = &image.layer_data;
-        if layer.attributes.software_name.as_ref().map(|t| t.to_string()).as_deref()
+        if layer
+            .attributes
+            .software_name
+            .as_ref()
+            .map(|t| t.to_string())
+            .as_deref()
             != Some("quatrace")
         {
             return Err(not_ours("no `software` attribute naming quatrace"));
@@ -71,9 +81,14 @@ impl Part {
             y1: position.y() as u32 + layer.size.height() as u32,
         };
         let display = image.attributes.display_window;
-        if position.x() < 0 || position.y() < 0 || data_window != window || display.position != Vec2(0, 0)
+        if position.x() < 0
+            || position.y() < 0
+            || data_window != window
+            || display.position != Vec2(0, 0)
         {
-            return Err(not_ours("its data window is not the window its header records"));
+            return Err(not_ours(
+                "its data window is not the window its header records",
+            ));
         }
         let compression = <crate::film::Compression as clap::ValueEnum>::value_variants()
             .iter()
@@ -152,7 +167,10 @@ pub fn check_parts(parts: &[Part]) -> Result<()> {
 
 /// The first pixel, row by row, in no part's window (the parts are known not to cover all).
 fn first_uncovered(parts: &[Part], width: u32, height: u32) -> String {
-    let mut row_starts: Vec<u32> = parts.iter().flat_map(|p| [p.window.y0, p.window.y1]).collect();
+    let mut row_starts: Vec<u32> = parts
+        .iter()
+        .flat_map(|p| [p.window.y0, p.window.y1])
+        .collect();
     row_starts.push(0);
     row_starts.sort_unstable();
     row_starts.dedup();

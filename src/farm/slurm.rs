@@ -45,7 +45,11 @@ impl FarmJob {
     /// The output's directory and stem: `DIR` and `NAME` of `DIR/NAME.exr`.
     fn dir_and_name(&self) -> (PathBuf, String) {
         let dir = self.output.parent().unwrap_or(Path::new(".")).to_path_buf();
-        let name = self.output.file_stem().unwrap_or_default().to_string_lossy();
+        let name = self
+            .output
+            .file_stem()
+            .unwrap_or_default()
+            .to_string_lossy();
         (dir, name.into_owned())
     }
 
@@ -243,7 +247,10 @@ mod tests {
         assert!(script.contains("#SBATCH --time=00:10:00\n"));
         assert!(script.contains("#SBATCH --cpus-per-task=2\n"));
         assert!(!script.contains("--partition"));
-        assert!(script.contains("'/scenes/it'\\''s.toml'"), "quoted: {script}");
+        assert!(
+            script.contains("'/scenes/it'\\''s.toml'"),
+            "quoted: {script}"
+        );
         assert!(script.contains("--skip-existing"));
         assert!(script.contains("'--channels' 'Z'"));
         assert!(script.contains("frame=$((3 + task / 4))"));

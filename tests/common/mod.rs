@@ -169,7 +169,6 @@ pub fn assert_stats_keys(path: &Path, keys: &[&str]) -> serde_json::Value {
 /// An EXR's bytes with the 64 hex digits of its header's `image_hash` blanked: that hash tells
 /// apart scene files and options that make the same pixels (a byte-order mark, a layout), so that
 /// such files can be compared otherwise byte for byte.
-#[allow(dead_code)]
 pub fn without_image_hash(mut bytes: Vec<u8>) -> Vec<u8> {
     let key = b"image_hash = \"";
     let start = bytes
