@@ -4,7 +4,8 @@
 //! Layout: [`quat`] (mass-points and sandwiches) → [`camera`] (rays and projection) →
 //! [`scene`] (TOML/OBJ loading) → [`transform`] (instances) → [`accel`] (two-level obvhs BVH) →
 //! [`render`] (tiles, shading, depth) with
-//! [`lighting`] (lights, shadows, mirrors, pixel samples) → [`film`] (EXR/PNG output) → [`cli`] (the command line, which
+//! [`lighting`] (lights, shadows, mirrors, pixel samples) → [`film`] (EXR/PNG output) → [`farm`]
+//! (windows, merge, Slurm) → [`cli`] (the command line, which
 //! checks the [`memory`] budget and, with [`outputs`], that no output replaces an input, before the
 //! work starts).
 

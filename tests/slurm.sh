@@ -90,7 +90,8 @@ done
 echo "slurm.sh: cluster up ($host, $cpus CPUs)"
 
 scene=scenes/orbit.toml
-options=(--width 320 --height 192 --spp 4)
+# FARM_OPTIONS: other render options (to measure a heavier job).
+read -r -a options <<<"${FARM_OPTIONS:---width 320 --height 192 --spp 4}"
 
 # Submits the farm job and waits for it; prints its wall time.
 farm() {

@@ -96,6 +96,13 @@ impl Part {
             .find(|c| c.encoding() == layer.encoding)
             .ok_or_else(|| not_ours("an encoding quatrace does not write"))?;
         let display = (display.size.width() as u32, display.size.height() as u32);
+        if crate::scene::check_image_size(display.0, display.1).is_err()
+            || !Tile::full(display.0, display.1).contains(window)
+        {
+            return Err(not_ours(
+                "its image size or window is not one quatrace renders",
+            ));
+        }
         Ok(Part {
             path: path.to_path_buf(),
             image,
