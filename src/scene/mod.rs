@@ -25,6 +25,7 @@
 
 pub mod animation;
 pub mod builtin;
+pub mod inversion;
 pub mod material;
 mod obj;
 mod plain_obj;
