@@ -96,8 +96,28 @@ impl Inversion {
         if let Some(triangle) = (0..mesh.triangles.len()).find(|&t| self.touches(mesh, t)) {
             return Err(InversionError::ThroughCenter { triangle });
         }
+        if self.estimated_triangles(mesh) > max_triangles as f64 {
+            return Err(InversionError::TooFine);
+        }
         let pieces = Subdivision::new(self, mesh).run(max_triangles)?;
         Ok(self.mapped(mesh, &pieces))
+    }
+
+    /// About how many triangles the subdivision makes, so that a tolerance far too fine is refused
+    /// at once rather than after building millions: halving an arc's chord divides its sagitta
+    /// by about 4, so an edge deviating by `s` needs about `√(s/ε)` pieces, and a triangle the
+    /// square of its worst edge's count.
+    fn estimated_triangles(&self, mesh: &Mesh) -> f64 {
+        (0..mesh.triangles.len())
+            .map(|t| {
+                let [a, b, c] = mesh.triangle_vertices(t).map(|v| v.as_dvec3());
+                let worst = [(a, b), (b, c), (c, a)]
+                    .map(|(p, q)| self.edge_deviation(p, q))
+                    .into_iter()
+                    .fold(0.0, f64::max);
+                (worst / self.tolerance).sqrt().max(1.0).powi(2)
+            })
+            .sum()
     }
 
     /// Whether triangle `t` of `mesh` contains the centre (to within the `f32` grain of its

@@ -1,5 +1,6 @@
 //! The TOML scene format (see the module docs of `scene`) and its validation into a [`Scene`].
 
+use super::inversion::{Inversion, InversionError, MAX_INVERTED_TRIANGLES};
 use super::{
     builtin, framing_camera, obj, toml_batches, world_bounds, Animation, InputFile, Instance,
     InstanceTracks, Key, LoadBudget, Material, Mesh, Scene, SceneError, Texture, Track,
@@ -196,7 +197,18 @@ struct InstanceSpec {
     color: Option<Vec3Spec>,
     reflectance: Option<Number>,
     mirror: Option<Vec3Spec>,
+    inversion: Option<InversionSpec>,
     keyframes: Option<Vec<InstanceKeySpec>>,
+}
+
+/// `inversion = { center = [x, y, z], radius = r, tolerance = ε }`: the mesh inverted in a sphere
+/// in its own space, before the instance's transform.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InversionSpec {
+    center: Vec3Spec,
+    radius: Number,
+    tolerance: Number,
 }
 
 #[derive(Deserialize)]
@@ -243,6 +255,15 @@ impl Context<'_> {
     fn warn(&mut self, field: &str, message: impl std::fmt::Display) {
         self.warnings
             .push(format!("{}: {field}: {message}", self.file.display()));
+    }
+
+    /// A finite number greater than 0.
+    fn positive(&self, field: &str, value: Number) -> Result<f64, SceneError> {
+        let v = self.finite(field, value)?;
+        if !(v > 0.0) {
+            return Err(self.error(field, format!("must be greater than 0, got {v}")));
+        }
+        Ok(v)
     }
 
     fn finite(&self, field: &str, value: Number) -> Result<f64, SceneError> {
@@ -487,12 +508,12 @@ pub(super) fn parse(
         budget,
     };
     let (width, height) = image_size(&cx, spec.image.as_ref())?;
-    let meshes = meshes(&mut cx, &spec.mesh, base)?;
+    let mut meshes = meshes(&mut cx, &spec.mesh, base)?;
     let (instances, instance_tracks) = match &instance_blocks {
         None => instances(
             &mut cx,
             std::mem::take(&mut spec.instance).into_iter().map(Ok),
-            &meshes,
+            &mut meshes,
         )?,
         Some(blocks) => {
             let tables = toml_batches::batches(text, blocks, |b: InstanceBatch| b.instance);
@@ -500,7 +521,7 @@ pub(super) fn parse(
                 Ok(specs) => specs.into_iter().map(Ok).collect::<Vec<_>>(),
                 Err(e) => vec![Err(toml_error_at(file, text, e.offset, &e.error))],
             });
-            instances(&mut cx, specs, &meshes)?
+            instances(&mut cx, specs, &mut meshes)?
         }
     };
     if instances.is_empty() {
@@ -1024,52 +1045,116 @@ fn builtin_mesh(
 
 /// The instances of `specs` (in file order, read lazily: batches of a large file are parsed as they
 /// are reached), validated against the meshes.
+/// An instance with an `inversion` gets its own inverted copy of its mesh, added to `meshes`.
 fn instances(
     cx: &mut Context,
     specs: impl Iterator<Item = Result<InstanceSpec, SceneError>>,
-    meshes: &[Mesh],
+    meshes: &mut Vec<Mesh>,
 ) -> Result<(Vec<Instance>, InstanceTracks), SceneError> {
-    let index: HashMap<&str, usize> = meshes
-        .iter()
-        .enumerate()
-        .map(|(i, m)| (m.name.as_str(), i))
+    let index: HashMap<String, usize> = (meshes.iter().enumerate())
+        .map(|(i, m)| (m.name.clone(), i))
         .collect();
-    let bounds: Vec<(DVec3, DVec3)> = meshes.iter().map(Mesh::bounds).collect();
+    let mut bounds: Vec<(DVec3, DVec3)> = meshes.iter().map(Mesh::bounds).collect();
     let mut instances = Vec::with_capacity(specs.size_hint().0);
     let mut tracks = Vec::new();
     for (i, spec) in specs.enumerate() {
-        let (instance, track) = instance(cx, i, spec?, &index, &bounds)?;
+        let spec = spec?;
+        let mut spec_meshes = MeshesOf {
+            index: &index,
+            meshes,
+            bounds: &mut bounds,
+        };
+        let mesh = spec_meshes.of_instance(cx, i, &spec)?;
+        let (instance, track) = instance(cx, i, spec, mesh, &bounds)?;
         instances.push(instance);
         tracks.extend(track.map(|track| (i, track)));
     }
     Ok((instances, tracks))
 }
 
+/// The scene's meshes, as instances find them by name (and add inverted copies).
+struct MeshesOf<'a> {
+    index: &'a HashMap<String, usize>,
+    meshes: &'a mut Vec<Mesh>,
+    bounds: &'a mut Vec<(DVec3, DVec3)>,
+}
+
+impl MeshesOf<'_> {
+    /// The mesh instance `i` places: the one it names, or that mesh's inverted copy.
+    fn of_instance(
+        &mut self,
+        cx: &Context,
+        i: usize,
+        spec: &InstanceSpec,
+    ) -> Result<usize, SceneError> {
+        let field = |name: &str| format!("instance[{i}].{name}");
+        let Some(&mesh) = self.index.get(spec.mesh.as_str()) else {
+            let mut known: Vec<&str> = self.index.keys().map(String::as_str).collect();
+            known.sort_unstable();
+            let known = if known.is_empty() {
+                "none".to_string()
+            } else {
+                known.join(", ")
+            };
+            return Err(cx.error(
+                &field("mesh"),
+                format!("no mesh is named '{}' (meshes: {known})", spec.mesh),
+            ));
+        };
+        let Some(inversion) = &spec.inversion else {
+            return Ok(mesh);
+        };
+        let inversion = Inversion {
+            center: cx.vector(&field("inversion.center"), inversion.center)?,
+            radius: cx.positive(&field("inversion.radius"), inversion.radius)?,
+            tolerance: cx.positive(&field("inversion.tolerance"), inversion.tolerance)?,
+        };
+        let source = &self.meshes[mesh];
+        let mut inverted = inversion.apply(source).map_err(|e| match e {
+            InversionError::ThroughCenter { triangle } => cx.error(
+                &field("inversion.center"),
+                format!(
+                    "mesh '{}' passes through the inversion centre (its triangle {triangle}): \
+                     its image would reach infinity",
+                    spec.mesh
+                ),
+            ),
+            InversionError::TooFine => cx.error(
+                &field("inversion.tolerance"),
+                format!(
+                    "inverting mesh '{}' within {:?} needs more than {MAX_INVERTED_TRIANGLES} \
+                     triangles: use a larger tolerance",
+                    spec.mesh, inversion.tolerance
+                ),
+            ),
+        })?;
+        if let Some(p) = (inverted.positions.iter())
+            .find(|p| !p.is_finite() || f64::from(p.abs().max_element()) > MAX_COORDINATE)
+        {
+            return Err(cx.error(
+                &field("inversion"),
+                format!(
+                    "the inverted mesh '{}' reaches {p}, beyond the supported coordinate                      magnitude {MAX_COORDINATE:e}: it passes too near the centre",
+                    spec.mesh
+                ),
+            ));
+        }
+        inverted.name = format!("{} inverted by instance[{i}]", source.name);
+        self.bounds.push(inverted.bounds());
+        self.meshes.push(inverted);
+        Ok(self.meshes.len() - 1)
+    }
+}
+
 fn instance(
     cx: &mut Context,
     i: usize,
     spec: InstanceSpec,
-    index: &HashMap<&str, usize>,
+    mesh: usize,
     mesh_bounds: &[(DVec3, DVec3)],
 ) -> Result<(Instance, Option<Track>), SceneError> {
     let prefix = format!("instance[{i}]");
     let field = |name: &str| format!("{prefix}.{name}");
-    let Some(&mesh) = index.get(spec.mesh.as_str()) else {
-        let mut known: Vec<&str> = index.keys().copied().collect();
-        known.sort_unstable();
-        return Err(cx.error(
-            &field("mesh"),
-            format!(
-                "no mesh is named '{}' (meshes: {})",
-                spec.mesh,
-                if known.is_empty() {
-                    "none".to_string()
-                } else {
-                    known.join(", ")
-                }
-            ),
-        ));
-    };
     let translation = match spec.translation {
         Some(t) => cx.vector(&field("translation"), t)?,
         None => DVec3::ZERO,
