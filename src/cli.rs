@@ -129,9 +129,14 @@ struct BenchArgs {
 /// What every command reads: the scene and how to run.
 #[derive(Debug, clap::Args)]
 struct SceneArgs {
-    /// Scene: a TOML scene file, or a bare .obj (framed by an automatic camera).
-    /// Omitted: the built-in default scene.
+    /// Scene: a TOML scene file, a glTF 2.0 file (.gltf or .glb), or a bare .obj (framed by an
+    /// automatic camera). Omitted: the built-in default scene.
     scene: Option<PathBuf>,
+
+    /// A glTF scene's camera: a camera or node name, or an index into cameras[] [default: the
+    /// first camera node of the default scene, depth first; none: a framing camera].
+    #[arg(long, value_name = "NAME|INDEX")]
+    camera: Option<String>,
 
     /// Image width in pixels, overriding the scene's [image] width (1..=32768).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_IMAGE_SIDE)))]
@@ -598,8 +603,12 @@ fn load(input: &SceneArgs, paths: memory::Paths) -> Result<(Scene, f64, u64)> {
     let limit = input
         .memory_limit
         .map_or_else(memory::default_limit, memory::bytes_from_gib);
+    let camera = match &input.camera {
+        Some(name) => crate::scene::gltf::CameraChoice::Named(name.clone()),
+        None => crate::scene::gltf::CameraChoice::First,
+    };
     let mut scene = match &input.scene {
-        Some(path) => Scene::load_within(path, LoadBudget::new(limit))?,
+        Some(path) => Scene::load_with(path, LoadBudget::new(limit), &camera)?,
         None => Scene::default_scene()?,
     };
     for warning in &scene.warnings {

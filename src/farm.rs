@@ -94,6 +94,10 @@ impl ImageIdentity {
             inputs.update(crate::scene::DEFAULT_SCENE.as_bytes());
             return Ok(Self { inputs });
         }
+        if scene.inputs.first().is_some_and(|i| is_gltf(&i.path)) {
+            hash_content(&mut inputs, scene);
+            return Ok(Self { inputs });
+        }
         for input in &scene.inputs {
             inputs.update(format!("{}\n", input.role).as_bytes());
             if !std::fs::metadata(&input.path).is_ok_and(|m| m.is_file()) {
@@ -116,6 +120,35 @@ impl ImageIdentity {
         let mut hasher = self.inputs.clone();
         hasher.update(settings.as_bytes());
         hasher.finalize().to_hex().to_string()
+    }
+}
+
+fn is_gltf(path: &std::path::Path) -> bool {
+    let extension = path.extension().map(|e| e.to_ascii_lowercase());
+    extension.is_some_and(|e| e == "gltf" || e == "glb")
+}
+
+/// A glTF scene is hashed by what was read from it (its meshes and their placements), not by its
+/// files' bytes: the same scene as `.gltf` + `.bin` and as `.glb` is one image.
+fn hash_content(hasher: &mut blake3::Hasher, scene: &Scene) {
+    let mut floats = |values: &mut dyn Iterator<Item = f32>| {
+        for v in values {
+            hasher.update(&v.to_bits().to_le_bytes());
+        }
+    };
+    for mesh in &scene.meshes {
+        floats(&mut mesh.positions.iter().flat_map(|p| p.to_array()));
+        floats(&mut mesh.triangles.iter().flatten().map(|&i| f32::from_bits(i)));
+        floats(&mut mesh.triangle_colors.iter().flat_map(|c| c.to_array()));
+        let normals = mesh.surface.corner_normals.iter().flatten();
+        floats(&mut normals.flat_map(|n| n.to_array()));
+    }
+    for instance in &scene.instances {
+        let placement = format!(
+            "{} {:?} {:?} {}\n",
+            instance.mesh, instance.transform, instance.color, instance.reflectance
+        );
+        hasher.update(placement.as_bytes());
     }
 }
 

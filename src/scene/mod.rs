@@ -25,6 +25,7 @@
 
 pub mod animation;
 pub mod builtin;
+pub mod gltf;
 pub mod inversion;
 pub mod material;
 mod obj;
@@ -305,15 +306,37 @@ impl Scene {
     }
 
     /// [`Scene::load`], refusing before it is read any file whose loading would exceed `budget`.
-    pub fn load_within(path: &Path, mut budget: LoadBudget) -> Result<Self, SceneError> {
-        let is_obj = path
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+    pub fn load_within(path: &Path, budget: LoadBudget) -> Result<Self, SceneError> {
+        Self::load_with(path, budget, &gltf::CameraChoice::First)
+    }
+
+    /// [`Scene::load_within`], a glTF file looked at through `camera` (`--camera`).
+    pub fn load_with(
+        path: &Path,
+        mut budget: LoadBudget,
+        camera: &gltf::CameraChoice,
+    ) -> Result<Self, SceneError> {
+        let extension = path.extension().map(|e| e.to_ascii_lowercase());
+        let is_obj = extension.as_ref().is_some_and(|e| e == "obj");
+        let is_gltf = extension
+            .as_ref()
+            .is_some_and(|e| e == "gltf" || e == "glb");
         if let Some(problem) = unreadable_input(path) {
             return Err(SceneError::new(
                 path,
                 "file",
                 format!("cannot read the scene: it {problem}"),
+            ));
+        }
+        if is_gltf {
+            budget.take(path, "glTF", file_len(path), LOAD_BYTES_PER_OBJ_BYTE)?;
+            return gltf::load(path, camera, None);
+        }
+        if *camera != gltf::CameraChoice::First {
+            return Err(SceneError::new(
+                path,
+                "--camera",
+                "picks a camera of a glTF scene; this scene is not glTF",
             ));
         }
         if is_obj {

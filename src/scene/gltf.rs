@@ -1,0 +1,711 @@
+//! glTF 2.0 scenes (`.gltf`, `.glb`) through the `gltf` crate: meshes, the node hierarchy composed
+//! as quaternion products and sandwiches, perspective cameras and base colours. Every index and
+//! byte range the crate would trust is checked first, so that a damaged file is an error naming
+//! its glTF path, never a panic.
+
+use super::{
+    framing_camera, world_bounds, Animation, InputFile, Instance, Mesh, Scene, SceneError,
+    MAX_COORDINATE,
+};
+use crate::camera::Camera;
+use crate::lighting::Lighting;
+use crate::quat::Quaternion;
+use crate::transform::InstanceTransform;
+use glam::{DMat3, DQuat, DVec3, Vec3};
+use gltf::json;
+use std::path::Path;
+
+/// The image width when neither the scene nor the flags give a size (the height follows the
+/// camera's aspect ratio).
+const DEFAULT_WIDTH: u32 = 640;
+
+/// Which camera to look through (`--camera`).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum CameraChoice {
+    /// The first camera node met in a depth-first walk of the default scene.
+    #[default]
+    First,
+    /// A camera or node name, or an index into `cameras[]`.
+    Named(String),
+}
+
+/// A node's placement: `T + q (S ⊙ p) q*` (the instance convention).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Placement {
+    translation: DVec3,
+    rotation: Quaternion,
+    scale: DVec3,
+}
+
+impl Placement {
+    const IDENTITY: Placement = Placement {
+        translation: DVec3::ZERO,
+        rotation: Quaternion::IDENTITY,
+        scale: DVec3::ONE,
+    };
+
+    /// `self ∘ child` as one placement, by quaternion products and sandwiches: with a uniform
+    /// scale `s`, `T + q(s·T_c)q*`, `q·q_c`, `s·S_c`; with a non-uniform one only for an unrotated
+    /// child (`S ⊙ S_c`). Otherwise the product has a shear, which no placement carries: `None`.
+    fn then(&self, child: &Placement) -> Option<Placement> {
+        let s = self.scale;
+        let uniform = s.x == s.y && s.y == s.z;
+        let unrotated = child.rotation.vector == DVec3::ZERO;
+        if !uniform && !unrotated {
+            return None;
+        }
+        Some(Placement {
+            translation: self.translation + self.rotation.rotate(s * child.translation),
+            rotation: self.rotation * child.rotation,
+            scale: s * child.scale,
+        })
+    }
+}
+
+/// A glTF error naming the file and the glTF path.
+fn error(file: &Path, path: impl Into<String>, message: impl Into<String>) -> SceneError {
+    SceneError::new(file, path, message)
+}
+
+/// Loads `path` as a whole scene: its meshes placed by its default scene's nodes, looked at through
+/// the chosen camera (or framed when it has none), at `size` (or 640 wide and as high as the
+/// camera's aspect ratio asks).
+pub fn load(
+    path: &Path,
+    choice: &CameraChoice,
+    size: Option<(u32, u32)>,
+) -> Result<Scene, SceneError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| error(path, "file", format!("cannot read the glTF file: {e}")))?;
+    let (root, blob) = parse(path, &bytes)?;
+    check_indices(path, &root)?;
+    let document = gltf::Document::from_json(root.clone())
+        .map_err(|e| error(path, "file", format!("not a valid glTF 2.0 document: {e}")))?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut inputs = vec![InputFile::new(path, "the scene (glTF)")];
+    let buffers = buffers(path, &root, base, blob, &mut inputs)?;
+    check_accessors(path, &root, &buffers)?;
+    let mut warnings = Vec::new();
+    let meshes = (document.meshes())
+        .map(|m| mesh(path, &m, &buffers, &mut warnings))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut walk = Walk {
+        file: path,
+        instances: Vec::new(),
+        cameras: Vec::new(),
+    };
+    let scene = document
+        .default_scene()
+        .or_else(|| document.scenes().next());
+    for node in scene.iter().flat_map(|s| s.nodes()) {
+        walk.visit(&node, &Placement::IDENTITY)?;
+    }
+    let Walk {
+        instances, cameras, ..
+    } = walk;
+    for warning in unknown_extensions(&root) {
+        warnings.push(format!("{}: {warning}", path.display()));
+    }
+    let bounds = world_bounds(&meshes, &instances);
+    let chosen = choose_camera(path, &document, &cameras, choice)?;
+    let (camera, framed_bounds) = match chosen {
+        Some((placement, yfov, aspect)) => {
+            let (width, height) = size.unwrap_or_else(|| {
+                let aspect = aspect.filter(|a| *a > 0.0).unwrap_or(4.0 / 3.0);
+                (
+                    DEFAULT_WIDTH,
+                    ((f64::from(DEFAULT_WIDTH) / aspect).round() as u32).max(1),
+                )
+            });
+            let camera = Camera::new(
+                placement.translation,
+                placement.rotation,
+                yfov,
+                std::f64::consts::FRAC_PI_2,
+                width,
+                height,
+            );
+            (camera, None)
+        }
+        None => {
+            let (width, height) = size.unwrap_or((DEFAULT_WIDTH, 480));
+            (framing_camera(bounds, width, height), Some(bounds))
+        }
+    };
+    Ok(Scene {
+        camera,
+        framed_bounds,
+        meshes,
+        instances,
+        animation: Animation::default(),
+        lighting: Lighting::default(),
+        warnings,
+        inputs,
+    })
+}
+
+/// The JSON document and the GLB binary chunk, if any.
+fn parse(path: &Path, bytes: &[u8]) -> Result<(json::Root, Option<Vec<u8>>), SceneError> {
+    let (text, blob) = if bytes.starts_with(b"glTF") {
+        let glb = gltf::Glb::from_slice(bytes)
+            .map_err(|e| error(path, "file", format!("not a valid GLB file: {e}")))?;
+        (glb.json.into_owned(), glb.bin.map(|b| b.into_owned()))
+    } else {
+        (bytes.to_vec(), None)
+    };
+    let root: json::Root = serde_json::from_slice(super::without_bom(&text)).map_err(|e| {
+        error(
+            path,
+            format!("line {}, column {}", e.line(), e.column()),
+            format!("not glTF JSON: {e}"),
+        )
+    })?;
+    Ok((root, blob))
+}
+
+/// Checks every index the crate would follow without checking (it panics on some): the
+/// attributes' and indices' accessors, the accessors' buffer views, the views' buffers, the
+/// nodes' meshes, cameras and children, and the scenes' nodes.
+fn check_indices(path: &Path, root: &json::Root) -> Result<(), SceneError> {
+    let in_range = |what: &str, index: usize, len: usize, at: String| {
+        if index < len {
+            Ok(())
+        } else {
+            Err(error(
+                path,
+                at,
+                format!("{what} {index} does not exist (the file has {len})"),
+            ))
+        }
+    };
+    let accessors = root.accessors.len();
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            let at = format!("meshes[{m}].primitives[{p}]");
+            for (semantic, index) in &primitive.attributes {
+                let name = match semantic {
+                    json::validation::Checked::Valid(s) => format!("{s:?}"),
+                    json::validation::Checked::Invalid => "an unknown attribute".into(),
+                };
+                in_range(
+                    "accessor",
+                    index.value(),
+                    accessors,
+                    format!("{at}.attributes.{name}"),
+                )?;
+            }
+            if let Some(indices) = &primitive.indices {
+                in_range(
+                    "accessor",
+                    indices.value(),
+                    accessors,
+                    format!("{at}.indices"),
+                )?;
+            }
+            if let Some(material) = &primitive.material {
+                in_range(
+                    "material",
+                    material.value(),
+                    root.materials.len(),
+                    format!("{at}.material"),
+                )?;
+            }
+        }
+    }
+    for (a, accessor) in root.accessors.iter().enumerate() {
+        if let Some(view) = &accessor.buffer_view {
+            in_range(
+                "buffer view",
+                view.value(),
+                root.buffer_views.len(),
+                format!("accessors[{a}].bufferView"),
+            )?;
+        }
+    }
+    for (v, view) in root.buffer_views.iter().enumerate() {
+        in_range(
+            "buffer",
+            view.buffer.value(),
+            root.buffers.len(),
+            format!("bufferViews[{v}].buffer"),
+        )?;
+    }
+    for (n, node) in root.nodes.iter().enumerate() {
+        let at = |key: &str| format!("nodes[{n}].{key}");
+        if let Some(mesh) = &node.mesh {
+            in_range("mesh", mesh.value(), root.meshes.len(), at("mesh"))?;
+        }
+        if let Some(camera) = &node.camera {
+            in_range("camera", camera.value(), root.cameras.len(), at("camera"))?;
+        }
+        for child in node.children.iter().flatten() {
+            in_range("node", child.value(), root.nodes.len(), at("children"))?;
+        }
+    }
+    for (s, scene) in root.scenes.iter().enumerate() {
+        for node in &scene.nodes {
+            in_range(
+                "node",
+                node.value(),
+                root.nodes.len(),
+                format!("scenes[{s}].nodes"),
+            )?;
+        }
+    }
+    if let Some(scene) = &root.scene {
+        in_range("scene", scene.value(), root.scenes.len(), "scene".into())?;
+    }
+    for (k, required) in root.extensions_required.iter().enumerate() {
+        if !SUPPORTED_EXTENSIONS.contains(&required.as_str()) {
+            return Err(error(
+                path,
+                format!("extensionsRequired[{k}]"),
+                format!("the file requires the extension {required}, which quatrace does not read"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Extensions read (or safely ignored).
+const SUPPORTED_EXTENSIONS: [&str; 0] = [];
+
+/// A warning for each optional extension the file uses that quatrace does not read.
+fn unknown_extensions(root: &json::Root) -> Vec<String> {
+    (root.extensions_used.iter())
+        .filter(|e| !SUPPORTED_EXTENSIONS.contains(&e.as_str()))
+        .map(|e| format!("extensionsUsed: the optional extension {e} is not read; the scene renders without it"))
+        .collect()
+}
+
+/// The buffers' bytes: the GLB chunk, embedded `data:` URIs or files beside the scene.
+fn buffers(
+    path: &Path,
+    root: &json::Root,
+    base: &Path,
+    mut blob: Option<Vec<u8>>,
+    inputs: &mut Vec<InputFile>,
+) -> Result<Vec<Vec<u8>>, SceneError> {
+    let mut out = Vec::new();
+    for (b, buffer) in root.buffers.iter().enumerate() {
+        let at = format!("buffers[{b}]");
+        let bytes = match buffer.uri.as_deref() {
+            None => blob.take().ok_or_else(|| {
+                error(path, &at, "has no uri and the file has no GLB binary chunk")
+            })?,
+            Some(uri) if uri.starts_with("data:") => {
+                let data = uri.split_once(";base64,").map(|(_, d)| d).ok_or_else(|| {
+                    error(path, format!("{at}.uri"), "a data URI that is not base64")
+                })?;
+                base64::decode(data)
+                    .map_err(|e| error(path, format!("{at}.uri"), format!("bad base64: {e}")))?
+            }
+            Some(uri) => {
+                let decoded = urlencoding::decode(uri).map_err(|e| {
+                    error(path, format!("{at}.uri"), format!("not a valid URI: {e}"))
+                })?;
+                let file = base.join(decoded.as_ref());
+                if let Some(problem) = super::unreadable_input(&file) {
+                    return Err(error(
+                        path,
+                        format!("{at}.uri"),
+                        format!("the buffer file {} {problem}", file.display()),
+                    ));
+                }
+                inputs.push(InputFile::new(&file, format!("buffer {b} of the glTF")));
+                std::fs::read(&file).map_err(|e| {
+                    error(
+                        path,
+                        format!("{at}.uri"),
+                        format!("cannot read the buffer file {}: {e}", file.display()),
+                    )
+                })?
+            }
+        };
+        let length = buffer.byte_length.0 as usize;
+        if bytes.len() < length {
+            return Err(error(
+                path,
+                format!("{at}.byteLength"),
+                format!(
+                    "is {length}, but the buffer holds only {} bytes",
+                    bytes.len()
+                ),
+            ));
+        }
+        out.push(bytes);
+    }
+    Ok(out)
+}
+
+/// Checks that every accessor's elements lie inside its view, and every view inside its buffer
+/// (the crate would return no data, or read past them).
+fn check_accessors(path: &Path, root: &json::Root, buffers: &[Vec<u8>]) -> Result<(), SceneError> {
+    for (v, view) in root.buffer_views.iter().enumerate() {
+        let end = view.byte_offset.map_or(0, |o| o.0) + view.byte_length.0;
+        let buffer = buffers[view.buffer.value()].len() as u64;
+        if end > buffer {
+            return Err(error(
+                path,
+                format!("bufferViews[{v}]"),
+                format!("runs to byte {end}, past the end of its buffer ({buffer} bytes)"),
+            ));
+        }
+    }
+    for (a, accessor) in root.accessors.iter().enumerate() {
+        let Some(view_index) = &accessor.buffer_view else {
+            continue;
+        };
+        let view = &root.buffer_views[view_index.value()];
+        let (json::validation::Checked::Valid(kind), json::validation::Checked::Valid(component)) =
+            (&accessor.type_, &accessor.component_type)
+        else {
+            return Err(error(
+                path,
+                format!("accessors[{a}]"),
+                "an unknown type or component type",
+            ));
+        };
+        let element = (kind.multiplicity() * component.0.size()) as u64;
+        let stride = view.byte_stride.map_or(element, |s| s.0 as u64);
+        let count = accessor.count.0;
+        let start = accessor.byte_offset.map_or(0, |o| o.0);
+        let end = if count == 0 {
+            start
+        } else {
+            start + (count - 1) * stride + element
+        };
+        if end > view.byte_length.0 {
+            return Err(error(
+                path,
+                format!("accessors[{a}]"),
+                format!(
+                    "its {count} elements run to byte {end} of buffer view {}, which has {} bytes",
+                    view_index.value(),
+                    view.byte_length.0
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// One glTF mesh as one quatrace mesh: every triangle primitive (strips and fans triangulated), in
+/// the file's order of primitives and triangles; its triangle index is `id.primitive`.
+fn mesh(
+    path: &Path,
+    source: &gltf::Mesh,
+    buffers: &[Vec<u8>],
+    warnings: &mut Vec<String>,
+) -> Result<Mesh, SceneError> {
+    use gltf::mesh::Mode;
+    let name = source
+        .name()
+        .map_or(format!("mesh {}", source.index()), str::to_string);
+    let mut mesh = Mesh {
+        name,
+        positions: Vec::new(),
+        triangles: Vec::new(),
+        color: Vec3::splat(0.8),
+        triangle_colors: Vec::new(),
+        surface: Default::default(),
+    };
+    let mut any_normals = false;
+    let mut corner_normals = Vec::new();
+    for primitive in source.primitives() {
+        let at = format!(
+            "meshes[{}].primitives[{}]",
+            source.index(),
+            primitive.index()
+        );
+        if matches!(
+            primitive.mode(),
+            Mode::Points | Mode::Lines | Mode::LineLoop | Mode::LineStrip
+        ) {
+            warnings.push(format!(
+                "{}: {at}: {:?} are not surfaces and are left out",
+                path.display(),
+                primitive.mode()
+            ));
+            continue;
+        }
+        let reader = primitive.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
+        let positions: Vec<[f32; 3]> = reader
+            .read_positions()
+            .ok_or_else(|| error(path, format!("{at}.attributes.POSITION"), "is missing"))?
+            .collect();
+        if let Some(p) = positions.iter().find(|p| {
+            p.iter()
+                .any(|c| !c.is_finite() || f64::from(c.abs()) > MAX_COORDINATE)
+        }) {
+            return Err(error(
+                path,
+                format!("{at}.attributes.POSITION"),
+                format!("holds {p:?}, not a finite coordinate within {MAX_COORDINATE:e}"),
+            ));
+        }
+        let count = positions.len() as u32;
+        let indices: Vec<u32> = match reader.read_indices() {
+            Some(indices) => indices.into_u32().collect(),
+            None => (0..count).collect(),
+        };
+        if let Some(&bad) = indices.iter().find(|&&i| i >= count) {
+            return Err(error(
+                path,
+                format!("{at}.indices"),
+                format!("index {bad} is beyond the {count} vertices"),
+            ));
+        }
+        let corners = triangulate(primitive.mode(), &indices);
+        let normals: Option<Vec<[f32; 3]>> = reader.read_normals().map(Iterator::collect);
+        let color = base_color(&primitive.material());
+        let first = mesh.positions.len() as u32;
+        mesh.positions
+            .extend(positions.iter().map(|&p| Vec3::from(p)));
+        for triangle in corners {
+            mesh.triangles.push(triangle.map(|i| first + i));
+            mesh.triangle_colors.push(color);
+            let normal = |i: u32| {
+                normals
+                    .as_ref()
+                    .and_then(|n| n.get(i as usize))
+                    .map_or(Vec3::ZERO, |&n| Vec3::from(n))
+            };
+            any_normals |= normals.is_some();
+            corner_normals.push(triangle.map(normal));
+        }
+    }
+    if any_normals {
+        mesh.surface.corner_normals = corner_normals;
+    }
+    Ok(mesh)
+}
+
+/// The triangles of a primitive's index list.
+fn triangulate(mode: gltf::mesh::Mode, indices: &[u32]) -> Vec<[u32; 3]> {
+    use gltf::mesh::Mode;
+    match mode {
+        Mode::Triangles => indices
+            .chunks_exact(3)
+            .map(|t| [t[0], t[1], t[2]])
+            .collect(),
+        // glTF: strip triangle i is (i, i+1, i+2), every other one reversed to keep the winding.
+        Mode::TriangleStrip => (0..indices.len().saturating_sub(2))
+            .map(|i| {
+                let (a, b, c) = (indices[i], indices[i + 1], indices[i + 2]);
+                if i % 2 == 0 {
+                    [a, b, c]
+                } else {
+                    [b, a, c]
+                }
+            })
+            .collect(),
+        Mode::TriangleFan => (1..indices.len().saturating_sub(1))
+            .map(|i| [indices[i], indices[i + 1], indices[0]])
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// `pbrMetallicRoughness.baseColorFactor`'s linear RGB (glTF's default material: white).
+fn base_color(material: &gltf::Material) -> Vec3 {
+    let [r, g, b, _] = material.pbr_metallic_roughness().base_color_factor();
+    Vec3::new(r, g, b)
+}
+
+/// The depth-first walk of a scene's nodes.
+struct Walk<'a> {
+    file: &'a Path,
+    instances: Vec<Instance>,
+    /// Each camera node met: its placement, camera index and node.
+    cameras: Vec<(Placement, usize, usize)>,
+}
+
+impl Walk<'_> {
+    fn visit(&mut self, node: &gltf::Node, parent: &Placement) -> Result<(), SceneError> {
+        let at = node_path(node);
+        let local = local_placement(self.file, node)?;
+        let placement = parent.then(&local).ok_or_else(|| {
+            error(
+                self.file,
+                &at,
+                "an ancestor's non-uniform scale and this node's rotation make a shear, which an \
+                 instance cannot carry",
+            )
+        })?;
+        if let Some(mesh) = node.mesh() {
+            let transform = InstanceTransform {
+                translation: placement.translation,
+                rotation: placement.rotation,
+                scale: placement.scale,
+                mirror: None,
+            };
+            if !(transform.scale.abs().min_element() >= 1e-12) {
+                return Err(error(self.file, &at, "a zero scale: the node is singular"));
+            }
+            self.instances.push(Instance {
+                mesh: mesh.index(),
+                transform,
+                color: None,
+                reflectance: 0.0,
+            });
+        }
+        if let Some(camera) = node.camera() {
+            self.cameras.push((placement, camera.index(), node.index()));
+        }
+        for child in node.children() {
+            self.visit(&child, &placement)?;
+        }
+        Ok(())
+    }
+}
+
+/// `nodes[i]` and its name.
+fn node_path(node: &gltf::Node) -> String {
+    match node.name() {
+        Some(name) => format!("nodes[{}] ('{name}')", node.index()),
+        None => format!("nodes[{}]", node.index()),
+    }
+}
+
+/// A node's own placement: its TRS, or its matrix decomposed (refused with a shear or singular).
+fn local_placement(file: &Path, node: &gltf::Node) -> Result<Placement, SceneError> {
+    let at = node_path(node);
+    match node.transform() {
+        gltf::scene::Transform::Decomposed {
+            translation,
+            rotation,
+            scale,
+        } => {
+            let rotation = Quaternion::from_xyzw(rotation.map(f64::from))
+                .normalized()
+                .ok_or_else(|| error(file, format!("{at}.rotation"), "is the zero quaternion"))?;
+            let placement = Placement {
+                translation: DVec3::from(translation.map(f64::from)),
+                rotation,
+                scale: DVec3::from(scale.map(f64::from)),
+            };
+            if !(placement.translation.is_finite() && placement.scale.is_finite()) {
+                return Err(error(
+                    file,
+                    &at,
+                    "a translation or scale that is not finite",
+                ));
+            }
+            Ok(placement)
+        }
+        gltf::scene::Transform::Matrix { matrix } => {
+            decompose(matrix).map_err(|why| error(file, format!("{at}.matrix"), why))
+        }
+    }
+}
+
+/// A column-major 4×4 matrix as translation, rotation and per-axis scale, if it has no shear,
+/// no projection and is not singular.
+fn decompose(m: [[f32; 4]; 4]) -> Result<Placement, String> {
+    let column = |c: usize| DVec3::new(f64::from(m[c][0]), f64::from(m[c][1]), f64::from(m[c][2]));
+    let (c0, c1, c2) = (column(0), column(1), column(2));
+    if [m[0][3], m[1][3], m[2][3]] != [0.0; 3] || m[3][3] != 1.0 {
+        return Err("has a projective part (its last row is not 0 0 0 1)".into());
+    }
+    let mut scale = DVec3::new(c0.length(), c1.length(), c2.length());
+    if !(scale.min_element() > 1e-12) || !scale.is_finite() {
+        return Err("is singular (a zero scale)".into());
+    }
+    if c0.cross(c1).dot(c2) < 0.0 {
+        scale.x = -scale.x;
+    }
+    let axes = DMat3::from_cols(c0 / scale.x, c1 / scale.y, c2 / scale.z);
+    let off_orthogonal = (axes.transpose() * axes - DMat3::IDENTITY)
+        .to_cols_array()
+        .iter()
+        .fold(0.0f64, |worst, x| worst.max(x.abs()));
+    if off_orthogonal > 1e-5 {
+        return Err(format!("has a shear (its axes are {off_orthogonal:.1e} from orthogonal), which an instance cannot carry"));
+    }
+    let rotation = Quaternion::from_dquat(DQuat::from_mat3(&axes))
+        .normalized()
+        .ok_or("has no rotation")?;
+    Ok(Placement {
+        translation: DVec3::new(f64::from(m[3][0]), f64::from(m[3][1]), f64::from(m[3][2])),
+        rotation,
+        scale,
+    })
+}
+
+/// The camera to look through: its placement, `yfov` and aspect ratio; `None` when the file has
+/// no camera node (the framing camera is used).
+fn choose_camera(
+    file: &Path,
+    document: &gltf::Document,
+    cameras: &[(Placement, usize, usize)],
+    choice: &CameraChoice,
+) -> Result<Option<(Placement, f64, Option<f64>)>, SceneError> {
+    let names = || {
+        let listed: Vec<String> = (document.cameras())
+            .map(|c| format!("{} ({})", c.index(), c.name().unwrap_or("unnamed")))
+            .collect();
+        if listed.is_empty() {
+            "none".to_string()
+        } else {
+            listed.join(", ")
+        }
+    };
+    let found = match choice {
+        CameraChoice::First => cameras.first(),
+        CameraChoice::Named(wanted) => {
+            let node_name = |n: usize| {
+                document
+                    .nodes()
+                    .nth(n)
+                    .and_then(|n| n.name().map(str::to_string))
+            };
+            let camera_name = |c: usize| {
+                document
+                    .cameras()
+                    .nth(c)
+                    .and_then(|c| c.name().map(str::to_string))
+            };
+            let by_index = wanted.parse::<usize>().ok();
+            let found = cameras.iter().find(|(_, c, n)| {
+                Some(*c) == by_index
+                    || camera_name(*c).as_deref() == Some(wanted)
+                    || node_name(*n).as_deref() == Some(wanted)
+            });
+            if found.is_none() {
+                return Err(error(
+                    file,
+                    "cameras",
+                    format!("--camera {wanted}: no camera node of the default scene is named or numbered so (cameras: {})", names()),
+                ));
+            }
+            found
+        }
+    };
+    let Some(&(placement, index, _)) = found else {
+        return Ok(None);
+    };
+    let camera = document.cameras().nth(index).expect("checked index");
+    let at = format!("cameras[{index}]");
+    match camera.projection() {
+        gltf::camera::Projection::Perspective(p) => {
+            let yfov = f64::from(p.yfov());
+            if !(yfov > 0.0 && yfov < std::f64::consts::PI) {
+                return Err(error(
+                    file,
+                    format!("{at}.perspective.yfov"),
+                    format!("must be in (0, π), got {yfov}"),
+                ));
+            }
+            Ok(Some((placement, yfov, p.aspect_ratio().map(f64::from))))
+        }
+        gltf::camera::Projection::Orthographic(_) => Err(error(
+            file,
+            at,
+            format!(
+                "'{}' is orthographic; quatrace's cameras are perspective sandwiches",
+                camera.name().unwrap_or("unnamed")
+            ),
+        )),
+    }
+}

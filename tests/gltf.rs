@@ -1,0 +1,388 @@
+//! glTF 2.0 scenes: files written by Blender's own exporter (`tests/gltf/make_gltf.py`), hand-made
+//! hostile files, and the same scene as glTF and as OBJ + TOML.
+
+mod common;
+use common::*;
+use glam::{DMat4, DQuat, DVec3};
+use quatrace::scene::Scene;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+fn gltf_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gltf")
+}
+
+fn json(name: &str) -> serde_json::Value {
+    serde_json::from_slice(&fs::read(gltf_dir().join(name)).unwrap()).unwrap()
+}
+
+fn numbers(value: &serde_json::Value) -> Vec<f64> {
+    value
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect()
+}
+
+/// A node's local matrix from its TRS, by glam's matrices (an independent check of the
+/// quaternion composition).
+fn local_matrix(node: &serde_json::Value) -> DMat4 {
+    let or = |key: &str, default: Vec<f64>| node.get(key).map_or(default, numbers);
+    let t = or("translation", vec![0.0; 3]);
+    let r = or("rotation", vec![0.0, 0.0, 0.0, 1.0]);
+    let s = or("scale", vec![1.0; 3]);
+    DMat4::from_scale_rotation_translation(
+        DVec3::new(s[0], s[1], s[2]),
+        DQuat::from_xyzw(r[0], r[1], r[2], r[3]).normalize(),
+        DVec3::new(t[0], t[1], t[2]),
+    )
+}
+
+#[test]
+fn the_node_hierarchy_places_each_mesh_as_its_matrices_do() {
+    let doc = json("hierarchy.gltf");
+    let nodes = doc["nodes"].as_array().unwrap();
+    let scene = Scene::load(&gltf_dir().join("hierarchy.gltf")).unwrap();
+    assert_eq!(scene.instances.len(), 2);
+    // Pivot (node 2) parents Cube (0) and Torus (1).
+    let pivot = local_matrix(&nodes[2]);
+    for (instance, node) in scene.instances.iter().zip([0, 1]) {
+        let world = pivot * local_matrix(&nodes[node]);
+        let mesh = &scene.meshes[instance.mesh];
+        for p in mesh.positions.iter().step_by(7) {
+            let p = p.as_dvec3();
+            let ours = instance.transform.world_from_local_point(p);
+            let theirs = world.transform_point3(p);
+            assert!(
+                ours.distance(theirs) < 1e-12 * (1.0 + theirs.length()),
+                "{ours} vs {theirs}"
+            );
+        }
+    }
+    // Blender's camera: the node's pose and yfov, the file's aspect deciding the default size.
+    let camera = &scene.camera;
+    let pose = &nodes[3];
+    assert_eq!(
+        camera.position.to_array().to_vec(),
+        numbers(&pose["translation"])
+    );
+    assert_eq!(camera.orientation.to_xyzw().to_vec(), {
+        let r = numbers(&pose["rotation"]);
+        let n = r.iter().map(|x| x * x).sum::<f64>().sqrt();
+        r.iter().map(|x| x / n).collect::<Vec<_>>()
+    });
+    assert_eq!(
+        camera.fov_y,
+        doc["cameras"][0]["perspective"]["yfov"].as_f64().unwrap()
+    );
+    assert_eq!((camera.width, camera.height), (640, 480));
+    // The cube's material colour.
+    let cube = &scene.meshes[scene.instances[0].mesh];
+    assert!((cube.triangle_colors[0].x - 0.8).abs() < 1e-6 && cube.triangle_colors[0].y < 0.2);
+}
+
+#[test]
+fn gltf_and_glb_render_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    for command in ["render", "raster"] {
+        let mut files = Vec::new();
+        for name in ["hierarchy.gltf", "hierarchy.glb"] {
+            let scene = gltf_dir().join(name);
+            quatrace_ok(
+                dir.path(),
+                &[command, scene.to_str().unwrap(), "-o", "x.exr", "-q"],
+            );
+            files.push(fs::read(dir.path().join("x.exr")).unwrap());
+        }
+        assert!(files[0] == files[1], "{command}: .gltf and .glb differ");
+    }
+    let scene = gltf_dir().join("hierarchy.glb");
+    quatrace_ok(dir.path(), &["depth-check", scene.to_str().unwrap()]);
+}
+
+/// `single.gltf` (Blender: one bumpy sphere and a camera) against `single.obj` (the same mesh,
+/// exported by Blender as OBJ) placed by a TOML scene whose camera is the glTF camera's numbers.
+#[test]
+fn the_same_scene_as_obj_and_toml_renders_the_same_depths() {
+    let doc = json("single.gltf");
+    let camera = &doc["nodes"][1];
+    // glTF's numbers are 32-bit floats: the JSON's decimals as the nearest f32.
+    let single = |v: Vec<f64>| {
+        v.into_iter()
+            .map(|x| f64::from(x as f32))
+            .collect::<Vec<_>>()
+    };
+    let (t, r) = (
+        single(numbers(&camera["translation"])),
+        single(numbers(&camera["rotation"])),
+    );
+    let yfov = f64::from(doc["cameras"][0]["perspective"]["yfov"].as_f64().unwrap() as f32);
+    let dir = tempfile::tempdir().unwrap();
+    let toml = format!(
+        "[camera]\nposition = [{:?}, {:?}, {:?}]\nrotation = [{:?}, {:?}, {:?}, {:?}]\n\
+         fov_y_deg = {:?}\n[image]\nwidth = 320\nheight = 240\n\
+         [[mesh]]\nname = \"ball\"\npath = \"{}\"\n[[instance]]\nmesh = \"ball\"\n",
+        t[0],
+        t[1],
+        t[2],
+        r[0],
+        r[1],
+        r[2],
+        r[3],
+        yfov.to_degrees(),
+        gltf_dir().join("single.obj").display()
+    );
+    fs::write(dir.path().join("single.toml"), toml).unwrap();
+    let d = dir.path();
+    let gltf = gltf_dir().join("single.gltf");
+    let size = [
+        "--width",
+        "320",
+        "--height",
+        "240",
+        "-q",
+        "--channels",
+        "Z,A",
+    ];
+    quatrace_ok(
+        d,
+        &[
+            &["render", gltf.to_str().unwrap(), "-o", "g.exr"],
+            &size[..],
+        ]
+        .concat(),
+    );
+    quatrace_ok(
+        d,
+        &[&["render", "single.toml", "-o", "t.exr"], &size[..]].concat(),
+    );
+    let (g, t) = (read_exr(&d.join("g.exr")), read_exr(&d.join("t.exr")));
+    // The cameras are the same numbers (the TOML's degrees round-trip to the same radians).
+    let (cg, ct) = (header_camera(&g), header_camera(&t));
+    for key in ["position", "rotation", "fov_y_deg", "width", "height"] {
+        assert_eq!(cg[key], ct[key], "camera {key}");
+    }
+    // The OBJ has 6 decimals where the glTF has f32 bits: depths agree to that.
+    let (zg, zt) = (g.channel("Z"), t.channel("Z"));
+    let mut compared = 0;
+    let mut differing_coverage = 0;
+    for (a, b) in zg.iter().zip(zt) {
+        match (a.is_finite(), b.is_finite()) {
+            (true, true) => {
+                assert!((a - b).abs() <= 1e-4 * a.abs(), "{a} vs {b}");
+                compared += 1;
+            }
+            (false, false) => {}
+            _ => differing_coverage += 1,
+        }
+    }
+    assert!(compared > 10_000, "{compared}");
+    assert!(
+        differing_coverage <= 20,
+        "{differing_coverage} pixels covered by one only"
+    );
+}
+
+/// A glTF document with one triangle in an embedded buffer, with `patch` applied to its JSON.
+fn triangle_gltf(patch: impl FnOnce(&mut serde_json::Value)) -> String {
+    let floats: Vec<u8> = [0.0f32, 0.0, -2.0, 1.0, 0.0, -2.0, 0.0, 1.0, -2.0]
+        .iter()
+        .flat_map(|f| f.to_le_bytes())
+        .collect();
+    let data = format!(
+        "data:application/octet-stream;base64,{}",
+        base64_encode(&floats)
+    );
+    let mut doc = serde_json::json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1]}],
+        "nodes": [{"mesh": 0, "name": "Tri"}, {"camera": 0, "name": "Eye", "translation": [0.3, 0.3, 1.0]}],
+        "cameras": [{"type": "perspective", "perspective": {"yfov": 0.8, "znear": 0.01}}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                       "min": [0.0, 0.0, -2.0], "max": [1.0, 1.0, -2.0]}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}],
+        "buffers": [{"byteLength": 36, "uri": data}]
+    });
+    patch(&mut doc);
+    doc.to_string()
+}
+
+fn base64_encode(bytes: &[u8]) -> String {
+    const ALPHABET: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    bytes
+        .chunks(3)
+        .flat_map(|c| {
+            let n = (u32::from(c[0]) << 16)
+                | (u32::from(*c.get(1).unwrap_or(&0)) << 8)
+                | u32::from(*c.get(2).unwrap_or(&0));
+            (0..4).map(move |k| {
+                if k > c.len() {
+                    b'='
+                } else {
+                    ALPHABET[(n >> (18 - 6 * k) & 63) as usize]
+                }
+            })
+        })
+        .map(char::from)
+        .collect()
+}
+
+#[test]
+fn a_hand_made_triangle_renders() {
+    let dir = tempfile::tempdir().unwrap();
+    fs::write(dir.path().join("t.gltf"), triangle_gltf(|_| {})).unwrap();
+    quatrace_ok(
+        dir.path(),
+        &[
+            "render", "t.gltf", "-o", "t.exr", "-q", "--width", "64", "--height", "48",
+        ],
+    );
+    let exr = read_exr(&dir.path().join("t.exr"));
+    assert!(exr.channel("A").contains(&1.0));
+}
+
+#[test]
+fn bad_gltf_files_are_clear_errors_naming_the_gltf_path() {
+    type Patch = Box<dyn FnOnce(&mut serde_json::Value)>;
+    let cases: Vec<(&str, Patch, &str)> = vec![
+        (
+            "accessor index",
+            Box::new(|d| d["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = 7.into()),
+            "meshes[0].primitives[0].attributes.Positions",
+        ),
+        (
+            "view past buffer",
+            Box::new(|d| d["bufferViews"][0]["byteLength"] = 72.into()),
+            "bufferViews[0]",
+        ),
+        (
+            "accessor past view",
+            Box::new(|d| d["accessors"][0]["count"] = 4.into()),
+            "accessors[0]",
+        ),
+        (
+            "missing buffer",
+            Box::new(|d| d["buffers"][0]["uri"] = "gone.bin".into()),
+            "buffers[0].uri",
+        ),
+        (
+            "index range",
+            Box::new(|d| {
+                d["meshes"][0]["primitives"][0]["indices"] = 1.into();
+                d["accessors"].as_array_mut().unwrap().push(serde_json::json!({"bufferView": 0, "componentType": 5125, "count": 3, "type": "SCALAR"}));
+            }),
+            "meshes[0].primitives[0].indices",
+        ),
+        (
+            "required extension",
+            Box::new(|d| {
+                d["extensionsRequired"] = serde_json::json!(["KHR_draco_mesh_compression"])
+            }),
+            "extensionsRequired[0]",
+        ),
+        (
+            "orthographic",
+            Box::new(
+                |d| d["cameras"][0] = serde_json::json!({"type": "orthographic", "orthographic": {"xmag": 1.0, "ymag": 1.0, "znear": 0.1, "zfar": 10.0}}),
+            ),
+            "orthographic",
+        ),
+        (
+            "shear",
+            Box::new(|d| {
+                d["nodes"][0]["matrix"] = serde_json::json!([
+                    1.0, 0.0, 0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0
+                ])
+            }),
+            "nodes[0] ('Tri').matrix",
+        ),
+        (
+            "singular",
+            Box::new(|d| {
+                d["nodes"][0]["matrix"] = serde_json::json!([
+                    0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0
+                ])
+            }),
+            "singular",
+        ),
+        (
+            "node index",
+            Box::new(|d| d["scenes"][0]["nodes"] = serde_json::json!([0, 5])),
+            "scenes[0].nodes",
+        ),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for (name, patch, says) in cases {
+        fs::write(d.join("bad.gltf"), triangle_gltf(patch)).unwrap();
+        let out = quatrace(d, &["render", "bad.gltf", "-o", "x.exr", "-q"]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{name}: {stderr}");
+        assert!(
+            stderr.contains("bad.gltf") && stderr.contains(says),
+            "{name}: {stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "{name}: {stderr}");
+        assert!(!d.join("x.exr").exists(), "{name}");
+    }
+    fs::write(
+        d.join("bad.gltf"),
+        "{\"asset\": {\"version\": \"2.0\"},\n \"nodes\": [",
+    )
+    .unwrap();
+    let out = quatrace(d, &["render", "bad.gltf", "-o", "x.exr"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("line 2, column"));
+    fs::write(d.join("t.gltf"), triangle_gltf(|_| {})).unwrap();
+    let out = quatrace(d, &["render", "t.gltf", "--camera", "Nope", "-o", "x.exr"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("--camera Nope") && stderr.contains("0 (unnamed)"),
+        "{stderr}"
+    );
+    let scene = scenes_dir().join("orbit.toml");
+    let out = quatrace(
+        d,
+        &[
+            "render",
+            scene.to_str().unwrap(),
+            "--camera",
+            "0",
+            "-o",
+            "x.exr",
+        ],
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not glTF"));
+}
+
+#[test]
+fn the_camera_is_chosen_by_name_or_index() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(d.join("t.gltf"), triangle_gltf(|doc| {
+        doc["cameras"].as_array_mut().unwrap().push(serde_json::json!({"name": "Wide", "type": "perspective", "perspective": {"yfov": 1.2, "znear": 0.01}}));
+        doc["nodes"].as_array_mut().unwrap().push(serde_json::json!({"camera": 1, "name": "Far", "translation": [0.0, 0.0, 5.0]}));
+        doc["scenes"][0]["nodes"] = serde_json::json!([0, 1, 2]);
+    })).unwrap();
+    let fov = |camera: Option<&str>| {
+        let mut args = vec![
+            "render", "t.gltf", "-o", "c.exr", "-q", "--width", "32", "--height", "24",
+        ];
+        if let Some(c) = camera {
+            args.extend(["--camera", c]);
+        }
+        quatrace_ok(d, &args);
+        header_camera(&read_exr(&d.join("c.exr")))["fov_y_deg"]
+            .as_float()
+            .unwrap()
+    };
+    assert!((fov(None) - 0.8f64.to_degrees()).abs() < 1e-4);
+    for pick in ["Wide", "Far", "1"] {
+        assert!(
+            (fov(Some(pick)) - 1.2f64.to_degrees()).abs() < 1e-4,
+            "{pick}"
+        );
+    }
+}
