@@ -138,6 +138,10 @@ struct SceneArgs {
     #[arg(long, value_name = "NAME|INDEX")]
     camera: Option<String>,
 
+    /// Frames per second of a glTF animation: --frame F poses it at F / fps seconds.
+    #[arg(long, default_value_t = 24.0, value_name = "FPS", value_parser = positive)]
+    fps: f64,
+
     /// Image width in pixels, overriding the scene's [image] width (1..=32768).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_IMAGE_SIDE)))]
     width: Option<u32>,
@@ -603,12 +607,15 @@ fn load(input: &SceneArgs, paths: memory::Paths) -> Result<(Scene, f64, u64)> {
     let limit = input
         .memory_limit
         .map_or_else(memory::default_limit, memory::bytes_from_gib);
-    let camera = match &input.camera {
-        Some(name) => crate::scene::gltf::CameraChoice::Named(name.clone()),
-        None => crate::scene::gltf::CameraChoice::First,
+    let gltf = crate::scene::gltf::GltfOptions {
+        camera: match &input.camera {
+            Some(name) => crate::scene::gltf::CameraChoice::Named(name.clone()),
+            None => crate::scene::gltf::CameraChoice::First,
+        },
+        fps: input.fps,
     };
     let mut scene = match &input.scene {
-        Some(path) => Scene::load_with(path, LoadBudget::new(limit), &camera)?,
+        Some(path) => Scene::load_with(path, LoadBudget::new(limit), &gltf)?,
         None => Scene::default_scene()?,
     };
     for warning in &scene.warnings {

@@ -386,3 +386,71 @@ fn the_camera_is_chosen_by_name_or_index() {
         );
     }
 }
+
+/// The `f32`s of accessor `index` (tightly packed) in the `.gltf`'s one buffer file.
+fn accessor_floats(doc: &serde_json::Value, index: usize) -> Vec<f64> {
+    let accessor = &doc["accessors"][index];
+    let view = &doc["bufferViews"][accessor["bufferView"].as_u64().unwrap() as usize];
+    let bin = fs::read(gltf_dir().join(doc["buffers"][0]["uri"].as_str().unwrap())).unwrap();
+    let start = view["byteOffset"].as_u64().unwrap_or(0) as usize
+        + accessor["byteOffset"].as_u64().unwrap_or(0) as usize;
+    let components = match accessor["type"].as_str().unwrap() {
+        "SCALAR" => 1,
+        "VEC3" => 3,
+        "VEC4" => 4,
+        other => panic!("{other}"),
+    };
+    let n = accessor["count"].as_u64().unwrap() as usize * components;
+    (0..n)
+        .map(|k| {
+            let b = &bin[start + 4 * k..start + 4 * k + 4];
+            f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        })
+        .collect()
+}
+
+/// Blender's animated torus: at each key's frame (seconds × --fps), its world placement is the
+/// pivot's matrix times the key's TRS, and between keys it moves on.
+#[test]
+fn animated_nodes_follow_their_keys_in_frames_of_fps() {
+    let doc = json("hierarchy.gltf");
+    let animation = &doc["animations"][0];
+    let sampler = |c: usize| {
+        &animation["samplers"][animation["channels"][c]["sampler"].as_u64().unwrap() as usize]
+    };
+    let times = accessor_floats(&doc, sampler(0)["input"].as_u64().unwrap() as usize);
+    let translations = accessor_floats(&doc, sampler(0)["output"].as_u64().unwrap() as usize);
+    let rotations = accessor_floats(&doc, sampler(1)["output"].as_u64().unwrap() as usize);
+    let nodes = doc["nodes"].as_array().unwrap();
+    let pivot = local_matrix(&nodes[2]);
+    for fps in [24.0, 30.0] {
+        let options = quatrace::scene::gltf::GltfOptions {
+            fps,
+            ..Default::default()
+        };
+        let path = gltf_dir().join("hierarchy.glb");
+        let mut scene =
+            Scene::load_with(&path, quatrace::scene::LoadBudget::unlimited(), &options).unwrap();
+        let torus_mesh = scene.instances[1].mesh;
+        let p = scene.meshes[torus_mesh].positions[5].as_dvec3();
+        for (k, time) in times.iter().enumerate() {
+            scene.set_frame(time * fps);
+            let t = &translations[3 * k..3 * k + 3];
+            let r = &rotations[4 * k..4 * k + 4];
+            let local = DMat4::from_rotation_translation(
+                DQuat::from_xyzw(r[0], r[1], r[2], r[3]).normalize(),
+                DVec3::new(t[0], t[1], t[2]),
+            );
+            let expected = (pivot * local).transform_point3(p);
+            let ours = scene.instances[1].transform.world_from_local_point(p);
+            assert!(
+                ours.distance(expected) < 1e-9,
+                "fps {fps}, key {k}: {ours} vs {expected}"
+            );
+        }
+        // The cube does not move.
+        let cube = scene.instances[0].transform;
+        scene.set_frame(0.5 * fps);
+        assert_eq!(scene.instances[0].transform, cube);
+    }
+}

@@ -4,8 +4,8 @@
 //! its glTF path, never a panic.
 
 use super::{
-    framing_camera, world_bounds, Animation, InputFile, Instance, Mesh, Scene, SceneError,
-    MAX_COORDINATE,
+    framing_camera, world_bounds, Animation, InputFile, Instance, Key, Mesh, Scene, SceneError,
+    Track, MAX_COORDINATE,
 };
 use crate::camera::Camera;
 use crate::lighting::Lighting;
@@ -13,11 +13,29 @@ use crate::quat::Quaternion;
 use crate::transform::InstanceTransform;
 use glam::{DMat3, DQuat, DVec3, Vec3};
 use gltf::json;
+use std::collections::HashMap;
 use std::path::Path;
 
 /// The image width when neither the scene nor the flags give a size (the height follows the
 /// camera's aspect ratio).
 const DEFAULT_WIDTH: u32 = 640;
+
+/// How a glTF file is read: which camera, and how many frames a second of its animation holds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GltfOptions {
+    pub camera: CameraChoice,
+    /// `--fps`: frame `F` is the animation at `F / fps` seconds.
+    pub fps: f64,
+}
+
+impl Default for GltfOptions {
+    fn default() -> Self {
+        Self {
+            camera: CameraChoice::First,
+            fps: 24.0,
+        }
+    }
+}
 
 /// Which camera to look through (`--camera`).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -70,11 +88,8 @@ fn error(file: &Path, path: impl Into<String>, message: impl Into<String>) -> Sc
 /// Loads `path` as a whole scene: its meshes placed by its default scene's nodes, looked at through
 /// the chosen camera (or framed when it has none), at `size` (or 640 wide and as high as the
 /// camera's aspect ratio asks).
-pub fn load(
-    path: &Path,
-    choice: &CameraChoice,
-    size: Option<(u32, u32)>,
-) -> Result<Scene, SceneError> {
+pub fn load(path: &Path, options: &GltfOptions) -> Result<Scene, SceneError> {
+    let (choice, size) = (&options.camera, None::<(u32, u32)>);
     let bytes = std::fs::read(path)
         .map_err(|e| error(path, "file", format!("cannot read the glTF file: {e}")))?;
     let (root, blob) = parse(path, &bytes)?;
@@ -89,10 +104,13 @@ pub fn load(
     let meshes = (document.meshes())
         .map(|m| mesh(path, &m, &buffers, &mut warnings))
         .collect::<Result<Vec<_>, _>>()?;
+    let channels = channels(path, &document, &buffers, &mut warnings)?;
     let mut walk = Walk {
         file: path,
         instances: Vec::new(),
+        instance_paths: Vec::new(),
         cameras: Vec::new(),
+        path: Vec::new(),
     };
     let scene = document
         .default_scene()
@@ -101,15 +119,31 @@ pub fn load(
         walk.visit(&node, &Placement::IDENTITY)?;
     }
     let Walk {
-        instances, cameras, ..
+        instances,
+        instance_paths,
+        cameras,
+        ..
     } = walk;
+    let animator = Animator {
+        file: path,
+        document: &document,
+        channels: &channels,
+        fps: options.fps,
+    };
+    let mut animation = Animation::default();
+    for (i, node_path) in instance_paths.iter().enumerate() {
+        if let Some(track) = animator.track(node_path)? {
+            animation.instances.push((i, track));
+        }
+    }
     for warning in unknown_extensions(&root) {
         warnings.push(format!("{}: {warning}", path.display()));
     }
     let bounds = world_bounds(&meshes, &instances);
     let chosen = choose_camera(path, &document, &cameras, choice)?;
     let (camera, framed_bounds) = match chosen {
-        Some((placement, yfov, aspect)) => {
+        Some((placement, yfov, aspect, node_path)) => {
+            animation.camera = animator.track(&node_path)?;
             let (width, height) = size.unwrap_or_else(|| {
                 let aspect = aspect.filter(|a| *a > 0.0).unwrap_or(4.0 / 3.0);
                 (
@@ -132,16 +166,223 @@ pub fn load(
             (framing_camera(bounds, width, height), Some(bounds))
         }
     };
-    Ok(Scene {
+    let mut scene = Scene {
         camera,
         framed_bounds,
         meshes,
         instances,
-        animation: Animation::default(),
+        animation,
         lighting: Lighting::default(),
         warnings,
         inputs,
-    })
+    };
+    if !scene.animation.is_empty() {
+        scene.set_frame(0.0);
+    }
+    Ok(scene)
+}
+
+/// A node's animated translation or rotation: key times in seconds and values, LINEAR (lerp,
+/// slerp) or STEP.
+struct Sampler<T> {
+    times: Vec<f64>,
+    values: Vec<T>,
+    step: bool,
+}
+
+impl<T: Copy> Sampler<T> {
+    /// The value at `time` seconds: the first or last key's before and after the keys, a key's own
+    /// at its time.
+    fn at(&self, time: f64, lerp: impl Fn(T, T, f64) -> T) -> T {
+        let after = self.times.partition_point(|&t| t <= time);
+        match after {
+            0 => self.values[0],
+            n if n == self.times.len() => self.values[n - 1],
+            n if self.step || self.times[n - 1] == time => self.values[n - 1],
+            n => {
+                let (t0, t1) = (self.times[n - 1], self.times[n]);
+                lerp(self.values[n - 1], self.values[n], (time - t0) / (t1 - t0))
+            }
+        }
+    }
+}
+
+/// The animated parts of one node.
+#[derive(Default)]
+struct NodeChannels {
+    translation: Option<Sampler<DVec3>>,
+    rotation: Option<Sampler<Quaternion>>,
+}
+
+/// Every node's translation and rotation channels, by node index (scale and weights channels and
+/// CUBICSPLINE interpolation are warned about and left out).
+fn channels(
+    file: &Path,
+    document: &gltf::Document,
+    buffers: &[Vec<u8>],
+    warnings: &mut Vec<String>,
+) -> Result<HashMap<usize, NodeChannels>, SceneError> {
+    use gltf::animation::util::ReadOutputs;
+    use gltf::animation::Interpolation;
+    let mut nodes: HashMap<usize, NodeChannels> = HashMap::new();
+    for animation in document.animations() {
+        for channel in animation.channels() {
+            let at = format!(
+                "animations[{}].channels[{}]",
+                animation.index(),
+                channel.index()
+            );
+            let interpolation = channel.sampler().interpolation();
+            if interpolation == Interpolation::CubicSpline {
+                warnings.push(format!(
+                    "{}: {at}: CUBICSPLINE interpolation is not read; the channel is left out",
+                    file.display()
+                ));
+                continue;
+            }
+            let reader = channel.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
+            let no_data = |what: &str| error(file, format!("{at}.sampler.{what}"), "has no data");
+            let times: Vec<f64> = (reader.read_inputs().ok_or_else(|| no_data("input"))?)
+                .map(f64::from)
+                .collect();
+            let increasing = times.windows(2).all(|w| w[0] < w[1]);
+            if times.is_empty() || !times.iter().all(|t| t.is_finite()) || !increasing {
+                return Err(error(
+                    file,
+                    format!("{at}.sampler.input"),
+                    "key times must be finite and strictly increasing, and there must be one",
+                ));
+            }
+            let step = interpolation == Interpolation::Step;
+            let counted = |n: usize| {
+                (n == times.len()).then_some(()).ok_or_else(|| {
+                    let message = format!("has {n} values for {} key times", times.len());
+                    error(file, format!("{at}.sampler.output"), message)
+                })
+            };
+            let bad_value = |what: &str| error(file, format!("{at}.sampler.output"), what);
+            let node = nodes.entry(channel.target().node().index()).or_default();
+            match reader.read_outputs().ok_or_else(|| no_data("output"))? {
+                ReadOutputs::Translations(values) => {
+                    let values: Vec<DVec3> =
+                        values.map(|v| DVec3::from(v.map(f64::from))).collect();
+                    counted(values.len())?;
+                    if !values.iter().all(|v| v.is_finite()) {
+                        return Err(bad_value("holds a translation that is not finite"));
+                    }
+                    node.translation = Some(Sampler { times, values, step });
+                }
+                ReadOutputs::Rotations(values) => {
+                    let values = (values.into_f32())
+                        .map(|q| Quaternion::from_xyzw(q.map(f64::from)).normalized())
+                        .collect::<Option<Vec<_>>>()
+                        .ok_or_else(|| bad_value("holds a zero or non-finite rotation"))?;
+                    counted(values.len())?;
+                    node.rotation = Some(Sampler { times, values, step });
+                }
+                _ => warnings.push(format!(
+                    "{}: {at}: only translation and rotation are animated; this channel is left out",
+                    file.display()
+                )),
+            }
+        }
+    }
+    Ok(nodes)
+}
+
+/// The most keys one track may have (a STEP channel is sampled at every frame).
+const MAX_KEYS: usize = 1_000_000;
+
+/// Turns the animated nodes above a mesh or camera into its track.
+struct Animator<'a> {
+    file: &'a Path,
+    document: &'a gltf::Document,
+    channels: &'a HashMap<usize, NodeChannels>,
+    fps: f64,
+}
+
+impl Animator<'_> {
+    /// The track of the object at the end of `path` (node indices from the root): a key at every
+    /// key time of the animated nodes on the path, and at every frame where one of them steps,
+    /// each the world pose composed there; `None` if nothing on the path moves. At those times
+    /// the pose is exactly the file's; between them the track interpolates the composed poses,
+    /// which is the file's too when one node moves and nothing below it is offset.
+    fn track(&self, path: &[usize]) -> Result<Option<Track>, SceneError> {
+        let animated: Vec<&NodeChannels> =
+            path.iter().filter_map(|n| self.channels.get(n)).collect();
+        if animated.is_empty() {
+            return Ok(None);
+        }
+        let samplers = animated.iter().flat_map(|c| {
+            let t = c.translation.as_ref().map(|s| (&s.times, s.step));
+            let r = c.rotation.as_ref().map(|s| (&s.times, s.step));
+            t.into_iter().chain(r)
+        });
+        let mut times = Vec::new();
+        let mut steps = false;
+        for (key_times, step) in samplers {
+            times.extend_from_slice(key_times);
+            steps |= step;
+        }
+        if steps {
+            let (first, last) = (times.iter())
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| {
+                    (a.min(t), b.max(t))
+                });
+            let frames = ((first * self.fps).ceil() as i64)..=((last * self.fps).floor() as i64);
+            if frames.clone().count() > MAX_KEYS {
+                return Err(error(
+                    self.file,
+                    "animations",
+                    format!("a STEP animation over more than {MAX_KEYS} frames"),
+                ));
+            }
+            times.extend(frames.map(|f| f as f64 / self.fps));
+        }
+        times.sort_by(f64::total_cmp);
+        times.dedup();
+        if times.len() > MAX_KEYS {
+            return Err(error(
+                self.file,
+                "animations",
+                format!("more than {MAX_KEYS} keys for one object"),
+            ));
+        }
+        let keys = (times.iter())
+            .map(|&time| {
+                let placement = self.placement_at(path, time)?;
+                Ok(Key {
+                    frame: time * self.fps,
+                    position: placement.translation,
+                    rotation: placement.rotation,
+                })
+            })
+            .collect::<Result<Vec<_>, SceneError>>()?;
+        Ok(Track::new(keys))
+    }
+
+    /// The world placement of the end of `path` at `time` seconds.
+    fn placement_at(&self, path: &[usize], time: f64) -> Result<Placement, SceneError> {
+        let mut placement = Placement::IDENTITY;
+        for &n in path {
+            let node = self.document.nodes().nth(n).expect("a walked node");
+            let mut local = local_placement(self.file, &node)?;
+            if let Some(channels) = self.channels.get(&n) {
+                if let Some(t) = &channels.translation {
+                    local.translation = t.at(time, |a, b, u| a.lerp(b, u));
+                }
+                if let Some(r) = &channels.rotation {
+                    local.rotation = r.at(time, |a, b, u| a.slerp(b, u));
+                }
+            }
+            placement = placement.then(&local).ok_or_else(|| {
+                let message = "an ancestor's non-uniform scale and this node's animated rotation \
+                               make a shear";
+                error(self.file, node_path(&node), message)
+            })?;
+        }
+        Ok(placement)
+    }
 }
 
 /// The JSON document and the GLB binary chunk, if any.
@@ -255,6 +496,39 @@ fn check_indices(path: &Path, root: &json::Root) -> Result<(), SceneError> {
     if let Some(scene) = &root.scene {
         in_range("scene", scene.value(), root.scenes.len(), "scene".into())?;
     }
+    for (a, animation) in root.animations.iter().enumerate() {
+        for (c, channel) in animation.channels.iter().enumerate() {
+            let at = format!("animations[{a}].channels[{c}]");
+            let samplers = animation.samplers.len();
+            in_range(
+                "sampler",
+                channel.sampler.value(),
+                samplers,
+                format!("{at}.sampler"),
+            )?;
+            in_range(
+                "node",
+                channel.target.node.value(),
+                root.nodes.len(),
+                format!("{at}.target.node"),
+            )?;
+        }
+        for (k, sampler) in animation.samplers.iter().enumerate() {
+            let at = format!("animations[{a}].samplers[{k}]");
+            in_range(
+                "accessor",
+                sampler.input.value(),
+                accessors,
+                format!("{at}.input"),
+            )?;
+            in_range(
+                "accessor",
+                sampler.output.value(),
+                accessors,
+                format!("{at}.output"),
+            )?;
+        }
+    }
     for (k, required) in root.extensions_required.iter().enumerate() {
         if !SUPPORTED_EXTENSIONS.contains(&required.as_str()) {
             return Err(error(
@@ -338,9 +612,91 @@ fn buffers(
     Ok(out)
 }
 
+/// Checks that the accessors read have the types the crate reads them as (it reads bytes as
+/// the type it expects, past the data when the file's type is smaller): positions and normals
+/// `FLOAT VEC3`, indices unsigned `SCALAR`s, key times `FLOAT SCALAR`, translations `FLOAT VEC3`,
+/// rotations `VEC4`.
+fn check_accessor_types(path: &Path, root: &json::Root) -> Result<(), SceneError> {
+    use json::accessor::{ComponentType as C, Type as T};
+    use json::validation::Checked::Valid;
+    let check = |index: usize, at: String, kinds: &[T], components: &[C]| {
+        let accessor = &root.accessors[index];
+        let ok = matches!(&accessor.type_, Valid(t) if kinds.contains(t))
+            && matches!(&accessor.component_type, Valid(c) if components.contains(&c.0));
+        if accessor.sparse.is_some() {
+            return Err(error(
+                path,
+                at,
+                format!("accessor {index} is sparse, which is not read"),
+            ));
+        }
+        if ok {
+            Ok(())
+        } else {
+            Err(error(
+                path,
+                at,
+                format!("accessor {index} must be {kinds:?} of {components:?}"),
+            ))
+        }
+    };
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            let at = format!("meshes[{m}].primitives[{p}]");
+            for (semantic, index) in &primitive.attributes {
+                if let Valid(json::mesh::Semantic::Positions | json::mesh::Semantic::Normals) =
+                    semantic
+                {
+                    check(
+                        index.value(),
+                        format!("{at}.attributes"),
+                        &[T::Vec3],
+                        &[C::F32],
+                    )?;
+                }
+            }
+            if let Some(indices) = &primitive.indices {
+                check(
+                    indices.value(),
+                    format!("{at}.indices"),
+                    &[T::Scalar],
+                    &[C::U8, C::U16, C::U32],
+                )?;
+            }
+        }
+    }
+    for (a, animation) in root.animations.iter().enumerate() {
+        for (c, channel) in animation.channels.iter().enumerate() {
+            let at = format!("animations[{a}].channels[{c}]");
+            let sampler = &animation.samplers[channel.sampler.value()];
+            check(
+                sampler.input.value(),
+                format!("{at}.sampler.input"),
+                &[T::Scalar],
+                &[C::F32],
+            )?;
+            let output = (sampler.output.value(), format!("{at}.sampler.output"));
+            match &channel.target.path {
+                Valid(json::animation::Property::Translation) => {
+                    check(output.0, output.1, &[T::Vec3], &[C::F32])?
+                }
+                Valid(json::animation::Property::Rotation) => check(
+                    output.0,
+                    output.1,
+                    &[T::Vec4],
+                    &[C::F32, C::I8, C::U8, C::I16, C::U16],
+                )?,
+                _ => {}
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Checks that every accessor's elements lie inside its view, and every view inside its buffer
 /// (the crate would return no data, or read past them).
 fn check_accessors(path: &Path, root: &json::Root, buffers: &[Vec<u8>]) -> Result<(), SceneError> {
+    check_accessor_types(path, root)?;
     for (v, view) in root.buffer_views.iter().enumerate() {
         let end = view.byte_offset.map_or(0, |o| o.0) + view.byte_length.0;
         let buffer = buffers[view.buffer.value()].len() as u64;
@@ -513,17 +869,35 @@ fn base_color(material: &gltf::Material) -> Vec3 {
     Vec3::new(r, g, b)
 }
 
+/// A camera node met by the walk: its placement, camera index and nodes from the root down.
+type CameraNode = (Placement, usize, Vec<usize>);
+
+/// The camera looked through: its placement, `yfov`, aspect ratio and nodes from the root down.
+type ChosenCamera = (Placement, f64, Option<f64>, Vec<usize>);
+
 /// The depth-first walk of a scene's nodes.
 struct Walk<'a> {
     file: &'a Path,
     instances: Vec<Instance>,
-    /// Each camera node met: its placement, camera index and node.
-    cameras: Vec<(Placement, usize, usize)>,
+    /// Each instance's nodes from the scene's root down.
+    instance_paths: Vec<Vec<usize>>,
+    /// Each camera node met.
+    cameras: Vec<CameraNode>,
+    /// The nodes from the root to the one being visited.
+    path: Vec<usize>,
 }
 
 impl Walk<'_> {
     fn visit(&mut self, node: &gltf::Node, parent: &Placement) -> Result<(), SceneError> {
         let at = node_path(node);
+        if self.path.contains(&node.index()) || self.path.len() > 1000 {
+            return Err(error(
+                self.file,
+                &at,
+                "is its own ancestor (the node graph has a cycle)",
+            ));
+        }
+        self.path.push(node.index());
         let local = local_placement(self.file, node)?;
         let placement = parent.then(&local).ok_or_else(|| {
             error(
@@ -549,13 +923,16 @@ impl Walk<'_> {
                 color: None,
                 reflectance: 0.0,
             });
+            self.instance_paths.push(self.path.clone());
         }
         if let Some(camera) = node.camera() {
-            self.cameras.push((placement, camera.index(), node.index()));
+            self.cameras
+                .push((placement, camera.index(), self.path.clone()));
         }
         for child in node.children() {
             self.visit(&child, &placement)?;
         }
+        self.path.pop();
         Ok(())
     }
 }
@@ -638,9 +1015,9 @@ fn decompose(m: [[f32; 4]; 4]) -> Result<Placement, String> {
 fn choose_camera(
     file: &Path,
     document: &gltf::Document,
-    cameras: &[(Placement, usize, usize)],
+    cameras: &[CameraNode],
     choice: &CameraChoice,
-) -> Result<Option<(Placement, f64, Option<f64>)>, SceneError> {
+) -> Result<Option<ChosenCamera>, SceneError> {
     let names = || {
         let listed: Vec<String> = (document.cameras())
             .map(|c| format!("{} ({})", c.index(), c.name().unwrap_or("unnamed")))
@@ -667,10 +1044,11 @@ fn choose_camera(
                     .and_then(|c| c.name().map(str::to_string))
             };
             let by_index = wanted.parse::<usize>().ok();
-            let found = cameras.iter().find(|(_, c, n)| {
+            let found = cameras.iter().find(|(_, c, path)| {
+                let node = *path.last().expect("a camera node");
                 Some(*c) == by_index
                     || camera_name(*c).as_deref() == Some(wanted)
-                    || node_name(*n).as_deref() == Some(wanted)
+                    || node_name(node).as_deref() == Some(wanted)
             });
             if found.is_none() {
                 return Err(error(
@@ -682,7 +1060,7 @@ fn choose_camera(
             found
         }
     };
-    let Some(&(placement, index, _)) = found else {
+    let Some((placement, index, path)) = found.cloned() else {
         return Ok(None);
     };
     let camera = document.cameras().nth(index).expect("checked index");
@@ -697,7 +1075,12 @@ fn choose_camera(
                     format!("must be in (0, π), got {yfov}"),
                 ));
             }
-            Ok(Some((placement, yfov, p.aspect_ratio().map(f64::from))))
+            Ok(Some((
+                placement,
+                yfov,
+                p.aspect_ratio().map(f64::from),
+                path,
+            )))
         }
         gltf::camera::Projection::Orthographic(_) => Err(error(
             file,

@@ -307,14 +307,14 @@ impl Scene {
 
     /// [`Scene::load`], refusing before it is read any file whose loading would exceed `budget`.
     pub fn load_within(path: &Path, budget: LoadBudget) -> Result<Self, SceneError> {
-        Self::load_with(path, budget, &gltf::CameraChoice::First)
+        Self::load_with(path, budget, &gltf::GltfOptions::default())
     }
 
-    /// [`Scene::load_within`], a glTF file looked at through `camera` (`--camera`).
+    /// [`Scene::load_within`], a glTF file read with `gltf` (`--camera`, `--fps`).
     pub fn load_with(
         path: &Path,
         mut budget: LoadBudget,
-        camera: &gltf::CameraChoice,
+        gltf: &gltf::GltfOptions,
     ) -> Result<Self, SceneError> {
         let extension = path.extension().map(|e| e.to_ascii_lowercase());
         let is_obj = extension.as_ref().is_some_and(|e| e == "obj");
@@ -330,9 +330,9 @@ impl Scene {
         }
         if is_gltf {
             budget.take(path, "glTF", file_len(path), LOAD_BYTES_PER_OBJ_BYTE)?;
-            return gltf::load(path, camera, None);
+            return gltf::load(path, gltf);
         }
-        if *camera != gltf::CameraChoice::First {
+        if gltf.camera != gltf::CameraChoice::First {
             return Err(SceneError::new(
                 path,
                 "--camera",
