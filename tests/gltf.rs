@@ -45,9 +45,10 @@ fn the_node_hierarchy_places_each_mesh_as_its_matrices_do() {
     let nodes = doc["nodes"].as_array().unwrap();
     let scene = Scene::load(&gltf_dir().join("hierarchy.gltf")).unwrap();
     assert_eq!(scene.instances.len(), 2);
-    // Pivot (node 2) parents Cube (0) and Torus (1).
+    // Pivot (node 2) parents Cube (0) and Torus (1); the torus is animated, so the scene is posed
+    // at frame 0 (its first key: `animated_nodes_follow_their_keys_in_frames_of_fps`).
     let pivot = local_matrix(&nodes[2]);
-    for (instance, node) in scene.instances.iter().zip([0, 1]) {
+    for (instance, node) in scene.instances.iter().zip([0]) {
         let world = pivot * local_matrix(&nodes[node]);
         let mesh = &scene.meshes[instance.mesh];
         for p in mesh.positions.iter().step_by(7) {
