@@ -143,6 +143,12 @@ fn hash_content(hasher: &mut blake3::Hasher, scene: &Scene) {
         let normals = mesh.surface.corner_normals.iter().flatten();
         floats(&mut normals.flat_map(|n| n.to_array()));
     }
+    for mesh in &scene.meshes {
+        let surface = &mesh.surface;
+        let materials = format!("{:?} {:?}\n", surface.materials, surface.triangle_materials);
+        hasher.update(materials.as_bytes());
+    }
+    hasher.update(format!("{:?}\n", scene.lighting).as_bytes());
     for instance in &scene.instances {
         let placement = format!(
             "{} {:?} {:?} {}\n",

@@ -455,3 +455,53 @@ fn animated_nodes_follow_their_keys_in_frames_of_fps() {
         assert_eq!(scene.instances[0].transform, cube);
     }
 }
+
+/// `KHR_lights_punctual` lights light the scene (a sun along the node's −Z, a point at its
+/// origin); a spot light is warned about; a metallic, smooth material is a mirror.
+#[test]
+fn punctual_lights_and_mirrors_are_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let lit = |lights: serde_json::Value, light_nodes: serde_json::Value| {
+        triangle_gltf(move |doc| {
+            doc["extensionsUsed"] = serde_json::json!(["KHR_lights_punctual"]);
+            doc["extensions"] = serde_json::json!({"KHR_lights_punctual": {"lights": lights}});
+            let nodes = doc["nodes"].as_array_mut().unwrap();
+            let mut scene_nodes = vec![0, 1];
+            for node in light_nodes.as_array().unwrap() {
+                nodes.push(node.clone());
+                scene_nodes.push(nodes.len() - 1);
+            }
+            doc["scenes"][0]["nodes"] = serde_json::json!(scene_nodes);
+        })
+    };
+    let sun = serde_json::json!([{"type": "directional", "color": [1.0, 1.0, 1.0], "intensity": 3.0},
+                                 {"type": "spot", "intensity": 1.0, "spot": {}}]);
+    let nodes = serde_json::json!([{"extensions": {"KHR_lights_punctual": {"light": 0}}},
+                                   {"extensions": {"KHR_lights_punctual": {"light": 1}}}]);
+    fs::write(d.join("sun.gltf"), lit(sun, nodes)).unwrap();
+    let scene = Scene::load(&d.join("sun.gltf")).unwrap();
+    assert_eq!(scene.lighting.lights.len(), 1);
+    assert!(format!("{:?}", scene.lighting.lights[0]).contains("Directional"));
+    assert!(
+        scene.warnings.iter().any(|w| w.contains("spot lights")),
+        "{:?}",
+        scene.warnings
+    );
+    let said = quatrace_ok(
+        d,
+        &[
+            "render", "sun.gltf", "-o", "s.exr", "--width", "32", "--height", "24",
+        ],
+    );
+    assert!(said.contains("spot lights"), "{said}");
+    // A metallic, smooth material is a mirror.
+    fs::write(d.join("m.gltf"), triangle_gltf(|doc| {
+        doc["materials"] = serde_json::json!([{"pbrMetallicRoughness": {"baseColorFactor": [0.9, 0.9, 0.9, 1.0], "metallicFactor": 1.0, "roughnessFactor": 0.05}}]);
+        doc["meshes"][0]["primitives"][0]["material"] = 0.into();
+    })).unwrap();
+    let scene = Scene::load(&d.join("m.gltf")).unwrap();
+    let surface = &scene.meshes[0].surface;
+    let material = surface.material(0).unwrap();
+    assert!((material.mirror_reflectance() - 0.9).abs() < 1e-6);
+}

@@ -4,11 +4,11 @@
 //! its glTF path, never a panic.
 
 use super::{
-    framing_camera, world_bounds, Animation, InputFile, Instance, Key, Mesh, Scene, SceneError,
-    Track, MAX_COORDINATE,
+    framing_camera, world_bounds, Animation, InputFile, Instance, Key, Material, Mesh, Scene,
+    SceneError, Track, MAX_COORDINATE,
 };
 use crate::camera::Camera;
-use crate::lighting::Lighting;
+use crate::lighting::{Light, Lighting};
 use crate::quat::Quaternion;
 use crate::transform::InstanceTransform;
 use glam::{DMat3, DQuat, DVec3, Vec3};
@@ -101,8 +101,9 @@ pub fn load(path: &Path, options: &GltfOptions) -> Result<Scene, SceneError> {
     let buffers = buffers(path, &root, base, blob, &mut inputs)?;
     check_accessors(path, &root, &buffers)?;
     let mut warnings = Vec::new();
+    let materials: Vec<Material> = document.materials().map(|m| material(&m)).collect();
     let meshes = (document.meshes())
-        .map(|m| mesh(path, &m, &buffers, &mut warnings))
+        .map(|m| mesh(path, &m, &buffers, &materials, &mut warnings))
         .collect::<Result<Vec<_>, _>>()?;
     let channels = channels(path, &document, &buffers, &mut warnings)?;
     let mut walk = Walk {
@@ -110,6 +111,8 @@ pub fn load(path: &Path, options: &GltfOptions) -> Result<Scene, SceneError> {
         instances: Vec::new(),
         instance_paths: Vec::new(),
         cameras: Vec::new(),
+        lights: Vec::new(),
+        warnings: Vec::new(),
         path: Vec::new(),
     };
     let scene = document
@@ -122,8 +125,11 @@ pub fn load(path: &Path, options: &GltfOptions) -> Result<Scene, SceneError> {
         instances,
         instance_paths,
         cameras,
+        lights,
+        warnings: walk_warnings,
         ..
     } = walk;
+    warnings.extend(walk_warnings);
     let animator = Animator {
         file: path,
         document: &document,
@@ -172,7 +178,10 @@ pub fn load(path: &Path, options: &GltfOptions) -> Result<Scene, SceneError> {
         meshes,
         instances,
         animation,
-        lighting: Lighting::default(),
+        lighting: Lighting {
+            lights,
+            ..Lighting::default()
+        },
         warnings,
         inputs,
     };
@@ -541,8 +550,8 @@ fn check_indices(path: &Path, root: &json::Root) -> Result<(), SceneError> {
     Ok(())
 }
 
-/// Extensions read (or safely ignored).
-const SUPPORTED_EXTENSIONS: [&str; 0] = [];
+/// Extensions read.
+const SUPPORTED_EXTENSIONS: [&str; 1] = ["KHR_lights_punctual"];
 
 /// A warning for each optional extension the file uses that quatrace does not read.
 fn unknown_extensions(root: &json::Root) -> Vec<String> {
@@ -752,6 +761,7 @@ fn mesh(
     path: &Path,
     source: &gltf::Mesh,
     buffers: &[Vec<u8>],
+    materials: &[Material],
     warnings: &mut Vec<String>,
 ) -> Result<Mesh, SceneError> {
     use gltf::mesh::Mode;
@@ -815,12 +825,15 @@ fn mesh(
         let corners = triangulate(primitive.mode(), &indices);
         let normals: Option<Vec<[f32; 3]>> = reader.read_normals().map(Iterator::collect);
         let color = base_color(&primitive.material());
+        // glTF's default material (used where none is named) comes after the file's.
+        let material_index = primitive.material().index().unwrap_or(materials.len()) as u32;
         let first = mesh.positions.len() as u32;
         mesh.positions
             .extend(positions.iter().map(|&p| Vec3::from(p)));
         for triangle in corners {
             mesh.triangles.push(triangle.map(|i| first + i));
             mesh.triangle_colors.push(color);
+            mesh.surface.triangle_materials.push(material_index);
             let normal = |i: u32| {
                 normals
                     .as_ref()
@@ -834,6 +847,11 @@ fn mesh(
     if any_normals {
         mesh.surface.corner_normals = corner_normals;
     }
+    mesh.surface.materials = materials.to_vec();
+    mesh.surface.materials.push(Material {
+        diffuse: Vec3::ONE,
+        ..Material::default()
+    });
     Ok(mesh)
 }
 
@@ -863,6 +881,22 @@ fn triangulate(mode: gltf::mesh::Mode, indices: &[u32]) -> Vec<[u32; 3]> {
     }
 }
 
+/// A glTF material as quatrace's: the base colour is the diffuse colour, `emissiveFactor` the
+/// emission, and a metallic (≥ 0.9), smooth (roughness ≤ 0.1) surface a mirror whose reflectance
+/// is its base colour's mean.
+fn material(source: &gltf::Material) -> Material {
+    let pbr = source.pbr_metallic_roughness();
+    let color = base_color(source);
+    let mirror = pbr.metallic_factor() >= 0.9 && pbr.roughness_factor() <= 0.1;
+    Material {
+        diffuse: color,
+        emission: Vec3::from(source.emissive_factor()),
+        specular: if mirror { color } else { Vec3::ZERO },
+        illumination: if mirror { 3 } else { 2 },
+        ..Material::default()
+    }
+}
+
 /// `pbrMetallicRoughness.baseColorFactor`'s linear RGB (glTF's default material: white).
 fn base_color(material: &gltf::Material) -> Vec3 {
     let [r, g, b, _] = material.pbr_metallic_roughness().base_color_factor();
@@ -883,6 +917,9 @@ struct Walk<'a> {
     instance_paths: Vec<Vec<usize>>,
     /// Each camera node met.
     cameras: Vec<CameraNode>,
+    /// `KHR_lights_punctual` lights placed by their nodes.
+    lights: Vec<Light>,
+    warnings: Vec<String>,
     /// The nodes from the root to the one being visited.
     path: Vec<usize>,
 }
@@ -929,10 +966,50 @@ impl Walk<'_> {
             self.cameras
                 .push((placement, camera.index(), self.path.clone()));
         }
+        if let Some(light) = node.light() {
+            self.light(&light, &placement, &at)?;
+        }
         for child in node.children() {
             self.visit(&child, &placement)?;
         }
         self.path.pop();
+        Ok(())
+    }
+}
+
+impl Walk<'_> {
+    /// A `KHR_lights_punctual` light at `placement`: directional along the node's −Z, or a point
+    /// at its origin, of `color · intensity` (glTF's lux and candela taken as quatrace's radiance
+    /// and intensity). Spot lights are warned about and left out.
+    fn light(
+        &mut self,
+        light: &gltf::khr_lights_punctual::Light,
+        placement: &Placement,
+        at: &str,
+    ) -> Result<(), SceneError> {
+        use gltf::khr_lights_punctual::Kind;
+        let power = Vec3::from(light.color()) * light.intensity();
+        if !power.is_finite() || power.max_element() > 1e30 || power.min_element() < 0.0 {
+            return Err(error(
+                self.file,
+                format!("{at}.extensions.KHR_lights_punctual"),
+                format!("a light of colour × intensity {power}: must be finite, ≥ 0 and ≤ 1e30"),
+            ));
+        }
+        match light.kind() {
+            Kind::Directional => self.lights.push(Light::Directional {
+                direction: placement.rotation.rotate(DVec3::NEG_Z).normalize(),
+                radiance: power,
+            }),
+            Kind::Point => self.lights.push(Light::Point {
+                position: placement.translation,
+                intensity: power,
+            }),
+            Kind::Spot { .. } => self.warnings.push(format!(
+                "{}: {at}: spot lights are not read; this one is left out",
+                self.file.display()
+            )),
+        }
         Ok(())
     }
 }
