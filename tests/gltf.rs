@@ -505,3 +505,57 @@ fn punctual_lights_and_mirrors_are_read() {
     let material = surface.material(0).unwrap();
     assert!((material.mirror_reflectance() - 0.9).abs() < 1e-6);
 }
+
+/// A TOML `[[mesh]]` naming a glTF file gets every mesh its scene places, baked by its nodes:
+/// placed at the identity and seen through the file's camera, the same depths as the file itself.
+#[test]
+fn a_toml_mesh_may_be_a_gltf_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let glb = gltf_dir().join("hierarchy.glb");
+    let direct = Scene::load(&glb).unwrap();
+    let c = &direct.camera;
+    let q = c.orientation.to_xyzw();
+    let toml = format!(
+        "[camera]\nposition = [{:?}, {:?}, {:?}]\nrotation = [{:?}, {:?}, {:?}, {:?}]\n\
+         fov_y_deg = {:?}\n[image]\nwidth = 160\nheight = 120\n\
+         [[mesh]]\nname = \"shot\"\npath = \"{}\"\n[[instance]]\nmesh = \"shot\"\n",
+        c.position.x,
+        c.position.y,
+        c.position.z,
+        q[0],
+        q[1],
+        q[2],
+        q[3],
+        c.fov_y.to_degrees(),
+        glb.display()
+    );
+    fs::write(d.join("baked.toml"), toml).unwrap();
+    let baked = Scene::load(&d.join("baked.toml")).unwrap();
+    assert_eq!(baked.meshes.len(), 1);
+    let triangles: usize = direct
+        .instances
+        .iter()
+        .map(|i| direct.meshes[i.mesh].triangles.len())
+        .sum();
+    assert_eq!(baked.meshes[0].triangles.len(), triangles);
+    let size = ["--width", "160", "--height", "120", "-q", "--channels", "Z"];
+    quatrace_ok(
+        d,
+        &[&["render", glb.to_str().unwrap(), "-o", "g.exr"], &size[..]].concat(),
+    );
+    quatrace_ok(
+        d,
+        &[&["render", "baked.toml", "-o", "t.exr"], &size[..]].concat(),
+    );
+    let (g, t) = (read_exr(&d.join("g.exr")), read_exr(&d.join("t.exr")));
+    let mut both = 0;
+    for (a, b) in g.channel("Z").iter().zip(t.channel("Z")) {
+        assert_eq!(a.is_finite(), b.is_finite());
+        if a.is_finite() {
+            assert!((a - b).abs() <= 1e-5 * a, "{a} vs {b}");
+            both += 1;
+        }
+    }
+    assert!(both > 1000, "{both}");
+}

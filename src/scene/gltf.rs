@@ -1169,3 +1169,67 @@ fn choose_camera(
         )),
     }
 }
+
+/// A glTF file as one mesh named `name` (a TOML `[[mesh]] path = "model.glb"`): every mesh its
+/// default scene places, baked into the file's space by its node (mirrored ones with their
+/// windings flipped, so that normals stay outward), with the file's materials. Its camera,
+/// lights and animation are not used (the file is loaded at frame 0).
+pub fn baked_mesh(
+    path: &Path,
+    name: &str,
+) -> Result<(Mesh, Vec<String>, Vec<InputFile>), SceneError> {
+    let scene = load(path, &GltfOptions::default())?;
+    let mut mesh = Mesh {
+        name: name.to_string(),
+        positions: Vec::new(),
+        triangles: Vec::new(),
+        color: Vec3::ONE,
+        triangle_colors: Vec::new(),
+        surface: Default::default(),
+    };
+    let has_normals = scene
+        .meshes
+        .iter()
+        .any(|m| !m.surface.corner_normals.is_empty());
+    for instance in &scene.instances {
+        let source = &scene.meshes[instance.mesh];
+        let transform = &instance.transform;
+        let flip = transform.scale.element_product() < 0.0;
+        let first = mesh.positions.len() as u32;
+        mesh.positions.extend(
+            (source.positions.iter())
+                .map(|p| transform.world_from_local_point(p.as_dvec3()).as_vec3()),
+        );
+        let normals = transform.normal_matrix();
+        for (t, &[a, b, c]) in source.triangles.iter().enumerate() {
+            let corners = if flip { [a, c, b] } else { [a, b, c] };
+            mesh.triangles.push(corners.map(|v| first + v));
+            mesh.triangle_colors.push(source.triangle_color(t));
+            let material = source
+                .surface
+                .triangle_materials
+                .get(t)
+                .copied()
+                .unwrap_or(0);
+            mesh.surface.triangle_materials.push(material);
+            if has_normals {
+                let corner = source
+                    .surface
+                    .corner_normals
+                    .get(t)
+                    .copied()
+                    .unwrap_or_default();
+                let world = corner.map(|n| (normals * n.as_dvec3()).normalize_or_zero().as_vec3());
+                mesh.surface.corner_normals.push(if flip {
+                    [world[0], world[2], world[1]]
+                } else {
+                    world
+                });
+            }
+        }
+    }
+    if let Some(first) = scene.meshes.first() {
+        mesh.surface.materials = first.surface.materials.clone();
+    }
+    Ok((mesh, scene.warnings, scene.inputs))
+}

@@ -955,7 +955,15 @@ fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>
                 let bytes = super::file_len(&full);
                 cx.budget
                     .take(&full, "OBJ", bytes, super::LOAD_BYTES_PER_OBJ_BYTE)?;
-                let mesh = obj::load(&full, &spec.name, &mut cx.warnings, &mut cx.inputs)?;
+                let extension = full.extension().map(|e| e.to_ascii_lowercase());
+                let mesh = if extension.is_some_and(|e| e == "gltf" || e == "glb") {
+                    let (mesh, warnings, inputs) = super::gltf::baked_mesh(&full, &spec.name)?;
+                    cx.warnings.extend(warnings);
+                    cx.inputs.extend(inputs);
+                    mesh
+                } else {
+                    obj::load(&full, &spec.name, &mut cx.warnings, &mut cx.inputs)?
+                };
                 obj::check_mesh(&mesh, &full, &spec.name, &mut cx.warnings)?;
                 mesh
             }
@@ -963,7 +971,7 @@ fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>
             _ => {
                 return Err(cx.error(
                     &prefix,
-                    "give exactly one of `path` (an OBJ file) or `builtin`",
+                    "give exactly one of `path` (an OBJ or glTF file) or `builtin`",
                 ));
             }
         };
