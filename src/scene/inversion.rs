@@ -36,11 +36,10 @@ impl Inversion {
     }
 
     /// The seed's form `Q − r²(P − Q)⁻¹`, with `P − Q` a pure quaternion whose inverse is
-    /// `−(P − Q)/‖P − Q‖²`: the same map as [`Inversion::map`] (tested).
-    pub fn map_by_quaternion(&self, p: DVec3) -> DVec3 {
-        let d = Quaternion::pure(p - self.center);
-        let inverse = d.inverse().expect("P ≠ Q");
-        self.center - inverse.vector * (self.radius * self.radius)
+    /// `−(P − Q)/‖P − Q‖²`: the same map as [`Inversion::map`] (tested); `None` at `P = Q`.
+    pub fn map_by_quaternion(&self, p: DVec3) -> Option<DVec3> {
+        let inverse = Quaternion::pure(p - self.center).inverse()?;
+        Some(self.center - inverse.vector * (self.radius * self.radius))
     }
 
     /// The unit normal of the surface's image at `p`'s image, from the normal `n` at `p`: the
@@ -392,7 +391,7 @@ mod tests {
             let inv = inversion(q, r);
             let p = DVec3::from(p);
             prop_assume!(p.distance(inv.center) > 1e-3);
-            let (a, b) = (inv.map(p), inv.map_by_quaternion(p));
+            let (a, b) = (inv.map(p), inv.map_by_quaternion(p).unwrap());
             prop_assert!(a.distance(b) <= 1e-12 * (1.0 + a.length()), "{a} vs {b}");
         }
 
