@@ -87,16 +87,19 @@ pub struct Tile {
 
 impl Tile {
     /// The pixels of the tile, row by row.
+    #[inline(always)]
     pub fn pixels(self) -> impl Iterator<Item = (u32, u32)> {
         (self.y0..self.y1).flat_map(move |j| (self.x0..self.x1).map(move |i| (i, j)))
     }
 
     /// Number of pixels.
+    #[inline(always)]
     pub fn pixel_count(self) -> usize {
         (self.width() * self.height()) as usize
     }
 
     /// The whole of a `width × height` image.
+    #[inline(always)]
     pub fn full(width: u32, height: u32) -> Self {
         Self {
             x0: 0,
@@ -106,10 +109,12 @@ impl Tile {
         }
     }
 
+    #[inline(always)]
     pub fn width(self) -> u32 {
         self.x1 - self.x0
     }
 
+    #[inline(always)]
     pub fn height(self) -> u32 {
         self.y1 - self.y0
     }
@@ -189,7 +194,10 @@ impl<T: Copy> Plane<T> {
 
 /// Every plane of a film, written in place by [`TileWriter`]s of disjoint tiles.
 struct Planes {
-    window: Tile,
+    /// The window's width, and the index its top-left pixel would have in a plane of the whole
+    /// image that wide (so that a pixel's index is one multiply-add and a subtraction).
+    width: usize,
+    origin: usize,
     r: Plane<f32>,
     g: Plane<f32>,
     b: Plane<f32>,
@@ -209,14 +217,15 @@ impl Planes {
     /// The index in each plane of image pixel `(i, j)`, which lies in the window.
     #[inline(always)]
     fn index(&self, i: u32, j: u32) -> usize {
-        let w = self.window;
-        (j - w.y0) as usize * w.width() as usize + (i - w.x0) as usize
+        j as usize * self.width + i as usize - self.origin
     }
 
     fn of(film: &mut Film) -> Self {
         let [nx, ny, nz] = &mut film.normal;
         Self {
-            window: film.window,
+            width: film.window.width() as usize,
+            origin: film.window.y0 as usize * film.window.width() as usize
+                + film.window.x0 as usize,
             r: Plane::of(&mut film.r),
             g: Plane::of(&mut film.g),
             b: Plane::of(&mut film.b),
@@ -239,7 +248,7 @@ pub struct TileWriter<'a> {
 impl TileWriter<'_> {
     /// Sets pixel `(i, j)`, which must lie in the writer's tile. (Not `fill` of one pixel: its
     /// run-length writes cost the depth-only trace ~5 ms a frame.)
-    #[inline]
+    #[inline(always)]
     pub fn set(&mut self, i: u32, j: u32, sample: &Sample) {
         let t = self.tile;
         assert!(

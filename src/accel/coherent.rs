@@ -439,12 +439,13 @@ impl LocalRays {
     /// Ray `k` in the visited instance's space, `make(origin)` on its first use there.
     #[inline(always)]
     fn get(&mut self, k: usize, make: impl FnOnce(DVec3) -> PreparedRay) -> &PreparedRay {
-        if self.stamps[k] != self.visit {
-            self.rays[k] = None;
+        if self.stamps[k] != self.visit || self.rays[k].is_none() {
+            self.rays[k] = Some(make(self.origin));
             self.stamps[k] = self.visit;
         }
-        let origin = self.origin;
-        self.rays[k].get_or_insert_with(|| make(origin))
+        // (Not `get_or_insert_with`: the compiler leaves it out of line, compiled for the
+        // baseline rather than the kernel's instruction set.)
+        self.rays[k].as_ref().expect("made above")
     }
 }
 
@@ -602,6 +603,7 @@ impl Accel {
             &bounds,
             packet,
             tlas_stack,
+            #[inline(always)]
             |packet, first, count, _| {
                 for slot in first..first + count {
                     let instance = self.tlas.primitive_indices[slot];
@@ -615,6 +617,7 @@ impl Accel {
                         &local,
                         packet,
                         blas_stack,
+                        #[inline(always)]
                         |packet, first, count, pixels| {
                             for slot in first..first + count {
                                 let triangle = TriangleRef {
@@ -672,9 +675,11 @@ fn test_triangle(
     };
     for (i, j) in pixels.pixels() {
         let k = packet.index(i, j);
-        let ray = local_rays.get(k, |origin| {
-            entry.local_ray_from(origin, camera.pixel_ray_direction(i, j), bounds.near)
-        });
+        let ray = local_rays.get(
+            k,
+            #[inline(always)]
+            |origin| entry.local_ray_from(origin, camera.pixel_ray_direction(i, j), bounds.near),
+        );
         let t_max = packet.hit(k).map_or(f32::INFINITY, Hit::triangle_t_max);
         if let Some(hit) = blas.hit(ray, vertices, slot, instance, t_max) {
             packet.offer(k, hit);
