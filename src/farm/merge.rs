@@ -74,18 +74,16 @@ impl Part {
             return Err(not_ours("its header has no image_hash and window"));
         };
         let position = layer.attributes.layer_position;
-        let data_window = Tile {
-            x0: position.x() as u32,
-            y0: position.y() as u32,
-            x1: position.x() as u32 + layer.size.width() as u32,
-            y1: position.y() as u32 + layer.size.height() as u32,
-        };
+        // In i64, so that no position or size a file holds can overflow.
+        let data_window = [
+            i64::from(position.x()),
+            i64::from(position.y()),
+            i64::from(position.x()) + layer.size.width() as i64,
+            i64::from(position.y()) + layer.size.height() as i64,
+        ];
+        let recorded = [window.x0, window.y0, window.x1, window.y1].map(i64::from);
         let display = image.attributes.display_window;
-        if position.x() < 0
-            || position.y() < 0
-            || data_window != window
-            || display.position != Vec2(0, 0)
-        {
+        if data_window != recorded || display.position != Vec2(0, 0) {
             return Err(not_ours(
                 "its data window is not the window its header records",
             ));

@@ -132,7 +132,7 @@ pub fn load(path: &Path, options: &GltfOptions) -> Result<Scene, SceneError> {
     warnings.extend(walk_warnings);
     let animator = Animator {
         file: path,
-        document: &document,
+        nodes: document.nodes().collect(),
         channels: &channels,
         fps: options.fps,
     };
@@ -305,7 +305,8 @@ const MAX_KEYS: usize = 1_000_000;
 /// Turns the animated nodes above a mesh or camera into its track.
 struct Animator<'a> {
     file: &'a Path,
-    document: &'a gltf::Document,
+    /// The document's nodes, by index.
+    nodes: Vec<gltf::Node<'a>>,
     channels: &'a HashMap<usize, NodeChannels>,
     fps: f64,
 }
@@ -374,8 +375,8 @@ impl Animator<'_> {
     fn placement_at(&self, path: &[usize], time: f64) -> Result<Placement, SceneError> {
         let mut placement = Placement::IDENTITY;
         for &n in path {
-            let node = self.document.nodes().nth(n).expect("a walked node");
-            let mut local = local_placement(self.file, &node)?;
+            let node = &self.nodes[n];
+            let mut local = local_placement(self.file, node)?;
             if let Some(channels) = self.channels.get(&n) {
                 if let Some(t) = &channels.translation {
                     local.translation = t.at(time, |a, b, u| a.lerp(b, u));
@@ -387,7 +388,7 @@ impl Animator<'_> {
             placement = placement.then(&local).ok_or_else(|| {
                 let message = "an ancestor's non-uniform scale and this node's animated rotation \
                                make a shear";
-                error(self.file, node_path(&node), message)
+                error(self.file, node_path(node), message)
             })?;
         }
         Ok(placement)
