@@ -276,6 +276,7 @@ impl TileWriter<'_> {
     }
 
     /// Sets every pixel of `pixels`, which must lie in the writer's tile, to `sample`.
+    #[inline(always)]
     pub fn fill(&mut self, pixels: Tile, sample: &Sample) {
         let t = self.tile;
         assert!(
