@@ -382,8 +382,11 @@ mod tests {
             let p = DVec3::from(p);
             prop_assume!(p.distance(inv.center) > 1e-3);
             let back = inv.map(inv.map(p));
-            prop_assert!(back.distance(p) <= 1e-9 * (1.0 + p.length() + inv.center.length())
-                * (1.0 + r * r / p.distance_squared(inv.center)), "{p} -> {back}");
+            // Rounding grows by the second map's stretch at the first's image: ‖P − Q‖²/r².
+            let d2 = p.distance_squared(inv.center);
+            let stretch = 1.0 + d2 / (r * r) + r * r / d2;
+            prop_assert!(back.distance(p) <= 1e-13 * (1.0 + p.length() + inv.center.length())
+                * stretch, "{p} -> {back}");
         }
 
         #[test]
