@@ -133,14 +133,16 @@ struct SceneArgs {
     /// automatic camera). Omitted: the built-in default scene.
     scene: Option<PathBuf>,
 
-    /// A glTF scene's camera: a camera or node name, or an index into cameras[] [default: the
-    /// first camera node of the default scene, depth first; none: a framing camera].
+    /// A glTF scene's (or a TOML [gltf] file's) camera: a camera or node name, or an index into
+    /// cameras[] [default: the TOML's [gltf] camera, else the first camera node of the default
+    /// scene, depth first; none: a framing camera].
     #[arg(long, value_name = "NAME|INDEX")]
     camera: Option<String>,
 
-    /// Frames per second of a glTF animation: --frame F poses it at F / fps seconds.
-    #[arg(long, default_value_t = 24.0, value_name = "FPS", value_parser = positive)]
-    fps: f64,
+    /// Frames per second of a glTF animation (also a TOML scene's [gltf] file): --frame F poses
+    /// it at F / fps seconds [default: the TOML's [gltf] fps, else 24].
+    #[arg(long, value_name = "FPS", value_parser = positive)]
+    fps: Option<f64>,
 
     /// Image width in pixels, overriding the scene's [image] width (1..=32768).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_IMAGE_SIDE)))]

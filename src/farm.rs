@@ -128,7 +128,7 @@ fn is_gltf(path: &std::path::Path) -> bool {
     extension.is_some_and(|e| e == "gltf" || e == "glb")
 }
 
-/// A glTF scene is hashed by what was read from it (its meshes and their placements), not by its
+/// A glTF scene is hashed by what was read from it (its meshes, textures and placements), not by its
 /// files' bytes: the same scene as `.gltf` + `.bin` and as `.glb` is one image.
 fn hash_content(hasher: &mut blake3::Hasher, scene: &Scene) {
     let mut floats = |values: &mut dyn Iterator<Item = f32>| {
@@ -142,6 +142,12 @@ fn hash_content(hasher: &mut blake3::Hasher, scene: &Scene) {
         floats(&mut mesh.triangle_colors.iter().flat_map(|c| c.to_array()));
         let normals = mesh.surface.corner_normals.iter().flatten();
         floats(&mut normals.flat_map(|n| n.to_array()));
+        let uvs = mesh.surface.corner_uvs.iter().flatten();
+        floats(&mut uvs.flat_map(|uv| uv.to_array()));
+        let textures = mesh.surface.materials.iter();
+        for texture in textures.filter_map(|m| m.diffuse_texture.as_deref()) {
+            floats(&mut texture.texels().iter().flat_map(|t| t.to_array()));
+        }
     }
     for mesh in &scene.meshes {
         let surface = &mesh.surface;

@@ -191,6 +191,7 @@ impl<'a> Tracer<'a> {
                 hit.instance,
                 hit.primitive,
                 || hit.normal,
+                || hit.barycentrics,
                 ray.direction,
                 hit.mass,
             );

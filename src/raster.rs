@@ -438,6 +438,7 @@ fn rasterize_tile(
     }
     for ((i, j), fragment) in tile.pixels().zip(nearest) {
         let sample = fragment.map_or(Sample::MISS, |f| {
+            let direction = camera.pixel_ray_direction(i, j);
             shader.shade(
                 f.instance,
                 f.primitive,
@@ -446,7 +447,15 @@ fn rasterize_tile(
                         .mesh_of(f.instance)
                         .triangle_normal(f.primitive as usize)
                 },
-                camera.pixel_ray_direction(i, j),
+                // The pixel-centre ray's point at the fragment's mass (its ray parameter).
+                || {
+                    shader.barycentrics_at(
+                        f.instance,
+                        f.primitive,
+                        camera.position + f.mass * direction,
+                    )
+                },
+                direction,
                 f.mass,
             )
         });

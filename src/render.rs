@@ -5,7 +5,7 @@ use crate::accel::Accel;
 use crate::film::{Channel, ChannelSet, Film, Sample, Tile};
 use crate::lighting::Tracer;
 use crate::scene::{Mesh, Scene};
-use glam::{DMat3, DVec3, Vec3};
+use glam::{DMat3, DVec3, Vec2, Vec3};
 use indicatif::ProgressBar;
 
 /// Renders the scene's camera view into a film of `channels`, tracing each tile's primary rays as
@@ -44,6 +44,7 @@ pub fn render_window(
                         hit.instance,
                         hit.primitive,
                         || hit.normal,
+                        || hit.barycentrics,
                         direction,
                         hit.mass,
                     )
@@ -89,7 +90,8 @@ impl<'a> Shader<'a> {
     }
 
     /// Triangle `primitive` of `instance`, whose instance-space face normal is `local_normal()`
-    /// ([`face_normal`](crate::scene::face_normal)), seen along `direction`: base colour ×
+    /// ([`face_normal`](crate::scene::face_normal)), seen along `direction` at the barycentrics
+    /// `barycentrics()` (read only for a textured surface): base colour ([`Shader::base_color_at`]) ×
     /// (ambient + diffuse |n·v|/(|n||v|)), two-sided, with planar depth `d = m/sinθ` from the mass
     /// (= ray parameter) `mass`, the world normal `n` (the instance's normal matrix applied to the
     /// face normal, made unit) and the distance `m‖D‖` from the eye. Only the shader's channels
@@ -99,6 +101,7 @@ impl<'a> Shader<'a> {
         instance: u32,
         primitive: u32,
         local_normal: impl FnOnce() -> DVec3,
+        barycentrics: impl FnOnce() -> Vec2,
         direction: DVec3,
         mass: f64,
     ) -> Sample {
@@ -116,7 +119,8 @@ impl<'a> Shader<'a> {
             if self.channels.has_color() {
                 let cosine = normal.dot(direction) / direction_length;
                 let light = 0.15 + 0.85 * cosine.abs() as f32;
-                sample.rgb = (self.base_color(instance, primitive) * light).to_array();
+                let color = self.base_color_at(instance, primitive, barycentrics);
+                sample.rgb = (color * light).to_array();
             }
         }
         if self.channels.contains(Channel::Distance) {
@@ -138,6 +142,42 @@ impl<'a> Shader<'a> {
         entry
             .color
             .unwrap_or_else(|| self.scene.meshes[entry.mesh].triangle_color(primitive as usize))
+    }
+
+    /// [`Shader::base_color`] times the triangle's material texture (OBJ `map_Kd`, glTF
+    /// `baseColorTexture`, a TOML `texture`) at the interpolated texture coordinates of
+    /// `barycentrics()`, when the instance does not override the colour and the mesh has both.
+    pub fn base_color_at(
+        &self,
+        instance: u32,
+        primitive: u32,
+        barycentrics: impl FnOnce() -> Vec2,
+    ) -> Vec3 {
+        let color = self.base_color(instance, primitive);
+        let entry = &self.scene.instances[instance as usize];
+        let surface = &self.scene.meshes[entry.mesh].surface;
+        if entry.color.is_some() || surface.corner_uvs.is_empty() {
+            return color;
+        }
+        let t = primitive as usize;
+        match surface
+            .material(t)
+            .and_then(|m| m.diffuse_texture.as_deref())
+        {
+            Some(texture) => {
+                (surface.uv_at(t, barycentrics())).map_or(color, |uv| color * texture.sample(uv))
+            }
+            None => color,
+        }
+    }
+
+    /// The barycentrics on triangle `primitive` of `instance` of the world point `point`
+    /// ([`Mesh::barycentrics_at`] in the instance's space).
+    pub fn barycentrics_at(&self, instance: u32, primitive: u32, point: DVec3) -> Vec2 {
+        let entry = &self.scene.instances[instance as usize];
+        let local = entry.transform.local_from_world_point(point);
+        self.mesh_of(instance)
+            .barycentrics_at(primitive as usize, local)
     }
 }
 

@@ -3,7 +3,8 @@
 
 mod common;
 use common::*;
-use glam::{DMat4, DQuat, DVec3};
+use glam::{DMat4, DQuat, DVec3, Vec2, Vec3};
+use quatrace::scene::material::Wrap;
 use quatrace::scene::Scene;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -211,6 +212,20 @@ fn triangle_gltf(patch: impl FnOnce(&mut serde_json::Value)) -> String {
     doc.to_string()
 }
 
+/// Gives the triangle a material whose base colour texture is texture 0, and, unless `image` is
+/// empty, `image` as image 0 (and texture 0 showing it, unless the document has textures).
+fn textured(doc: &mut serde_json::Value, image: serde_json::Value) {
+    doc["materials"] =
+        serde_json::json!([{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]);
+    doc["meshes"][0]["primitives"][0]["material"] = 0.into();
+    if image.as_object().is_some_and(|o| !o.is_empty()) {
+        doc["images"] = serde_json::json!([image]);
+        if doc.get("textures").is_none() {
+            doc["textures"] = serde_json::json!([{"source": 0}]);
+        }
+    }
+}
+
 fn base64_encode(bytes: &[u8]) -> String {
     const ALPHABET: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     bytes
@@ -314,6 +329,51 @@ fn bad_gltf_files_are_clear_errors_naming_the_gltf_path() {
             Box::new(|d| d["scenes"][0]["nodes"] = serde_json::json!([0, 5])),
             "scenes[0].nodes",
         ),
+        (
+            "texture index",
+            Box::new(|d| textured(d, serde_json::json!({}))),
+            "materials[0].pbrMetallicRoughness.baseColorTexture.index",
+        ),
+        (
+            "image index",
+            Box::new(|d| {
+                d["textures"] = serde_json::json!([{"source": 3}]);
+                textured(d, serde_json::json!({}));
+            }),
+            "textures[0].source",
+        ),
+        (
+            "missing image",
+            Box::new(|d| textured(d, serde_json::json!({"uri": "gone.png"}))),
+            "images[0].uri",
+        ),
+        (
+            "undecodable image",
+            Box::new(|d| {
+                textured(
+                    d,
+                    serde_json::json!({"uri": "data:image/png;base64,iVBORw0KGgoAAAA"}),
+                )
+            }),
+            "images[0]: cannot decode the image",
+        ),
+        (
+            "image without data",
+            Box::new(|d| textured(d, serde_json::json!({"mimeType": "image/png"}))),
+            "images[0]: has neither a uri nor a bufferView",
+        ),
+        (
+            "wrap mode",
+            Box::new(|d| {
+                d["samplers"] = serde_json::json!([{"wrapS": 1234}]);
+                d["textures"] = serde_json::json!([{"source": 0, "sampler": 0}]);
+                textured(
+                    d,
+                    serde_json::json!({"uri": "data:image/png;base64,iVBORw0KGgo="}),
+                );
+            }),
+            "samplers[0].wrapS",
+        ),
     ];
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
@@ -343,19 +403,6 @@ fn bad_gltf_files_are_clear_errors_naming_the_gltf_path() {
         stderr.contains("--camera Nope") && stderr.contains("0 (unnamed)"),
         "{stderr}"
     );
-    let scene = scenes_dir().join("orbit.toml");
-    let out = quatrace(
-        d,
-        &[
-            "render",
-            scene.to_str().unwrap(),
-            "--camera",
-            "0",
-            "-o",
-            "x.exr",
-        ],
-    );
-    assert!(String::from_utf8_lossy(&out.stderr).contains("not glTF"));
 }
 
 #[test]
@@ -426,7 +473,7 @@ fn animated_nodes_follow_their_keys_in_frames_of_fps() {
     let pivot = local_matrix(&nodes[2]);
     for fps in [24.0, 30.0] {
         let options = quatrace::scene::gltf::GltfOptions {
-            fps,
+            fps: Some(fps),
             ..Default::default()
         };
         let path = gltf_dir().join("hierarchy.glb");
@@ -558,4 +605,235 @@ fn a_toml_mesh_may_be_a_gltf_file() {
         }
     }
     assert!(both > 1000, "{both}");
+}
+
+/// A TOML `[camera]` and `[image]` of `scene`'s camera numbers, at `width × height`.
+fn camera_toml(scene: &Scene, width: u32, height: u32) -> String {
+    let c = &scene.camera;
+    let q = c.orientation.to_xyzw();
+    format!(
+        "[camera]\nposition = [{:?}, {:?}, {:?}]\nrotation = [{:?}, {:?}, {:?}, {:?}]\n\
+         fov_y_deg = {:?}\n[image]\nwidth = {width}\nheight = {height}\n",
+        c.position.x,
+        c.position.y,
+        c.position.z,
+        q[0],
+        q[1],
+        q[2],
+        q[3],
+        c.fov_y.to_degrees(),
+    )
+}
+
+/// The largest difference of `R G B` over the pixels both images cover, and how many those are.
+fn largest_colour_difference(a: &Exr, b: &Exr) -> (f32, usize) {
+    let (mut largest, mut both) = (0.0f32, 0);
+    for (k, (&alpha_a, &alpha_b)) in a.channel("A").iter().zip(b.channel("A")).enumerate() {
+        assert_eq!(alpha_a, alpha_b, "coverage differs at pixel {k}");
+        if alpha_a == 1.0 {
+            both += 1;
+            for c in ["R", "G", "B"] {
+                largest = largest.max((a.channel(c)[k] - b.channel(c)[k]).abs());
+            }
+        }
+    }
+    (largest, both)
+}
+
+/// Blender's textured plane (`textured.gltf`, its PNG beside it) against Blender's OBJ + MTL of
+/// the same plane (`map_Kd` the same PNG) placed by a TOML scene through the same camera: the
+/// same colours from the tracer and from the rasterizer; the JPEG copy within JPEG's loss (0.02
+/// in linear light; 0.009 measured); the image as a data URI the very same bytes.
+#[test]
+fn a_textured_gltf_shows_the_colours_of_the_same_plane_as_obj_and_mtl() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let gltf = gltf_dir().join("textured.gltf");
+    let scene = Scene::load(&gltf).unwrap();
+    let material = &scene.meshes[0].surface.materials[0];
+    let texture = material.diffuse_texture.as_deref().unwrap();
+    // make_gltf.py's blocks of 16 × 16 texels, top row first: red, green, blue, yellow; then cyan.
+    let block = |row: usize, column: usize| texture.texels()[row * 16 * 64 + column * 16];
+    let top = [Vec3::X, Vec3::Y, Vec3::Z, Vec3::new(1.0, 1.0, 0.0)];
+    assert_eq!([0, 1, 2, 3].map(|column| block(0, column)), top);
+    assert_eq!(block(1, 0), Vec3::new(0.0, 1.0, 1.0));
+    let toml = format!(
+        "{}[[mesh]]\nname = \"board\"\npath = \"{}\"\n[[instance]]\nmesh = \"board\"\n",
+        camera_toml(&scene, 96, 96),
+        gltf_dir().join("textured.obj").display()
+    );
+    fs::write(d.join("textured.toml"), toml).unwrap();
+    let mut uri_doc = json("textured.gltf");
+    let png = fs::read(gltf_dir().join("texture.png")).unwrap();
+    uri_doc["images"][0]["uri"] = format!("data:image/png;base64,{}", base64_encode(&png)).into();
+    uri_doc["buffers"][0]["uri"] = gltf_dir().join("textured.bin").to_str().unwrap().into();
+    fs::write(d.join("embedded.gltf"), uri_doc.to_string()).unwrap();
+    let size = [
+        "--width",
+        "96",
+        "--height",
+        "96",
+        "-q",
+        "--channels",
+        "R,G,B,A",
+    ];
+    let render = |command: &str, scene: &Path, out: &str| {
+        let scene = scene.to_str().unwrap();
+        quatrace_ok(d, &[&[command, scene, "-o", out], &size[..]].concat());
+        read_exr(&d.join(out))
+    };
+    let traced = render("render", &gltf, "g.exr");
+    let rasterized = render("raster", &gltf, "r.exr");
+    let obj = render("render", &d.join("textured.toml"), "t.exr");
+    let jpeg = render("render", &gltf_dir().join("textured_jpeg.glb"), "j.exr");
+    render("render", &d.join("embedded.gltf"), "e.exr");
+    // The texture shows: a dozen different colours at least.
+    let mut colours: Vec<[u32; 3]> = (0..traced.channel("R").len())
+        .map(|k| ["R", "G", "B"].map(|c| (traced.channel(c)[k] * 100.0) as u32))
+        .collect();
+    colours.sort();
+    colours.dedup();
+    assert!(colours.len() > 12, "{} colours", colours.len());
+    let (obj_difference, both) = largest_colour_difference(&traced, &obj);
+    assert!(both > 2000, "{both}");
+    assert!(obj_difference <= 1e-5, "glTF against OBJ: {obj_difference}");
+    let (raster_difference, _) = largest_colour_difference(&traced, &rasterized);
+    assert!(
+        raster_difference <= 1e-5,
+        "tracer against rasterizer: {raster_difference}"
+    );
+    // JPEG keeps the blocks' colours away from their edges (where its chroma is blended).
+    largest_colour_difference(&traced, &jpeg);
+    let jpeg_scene = Scene::load(&gltf_dir().join("textured_jpeg.glb")).unwrap();
+    let jpeg_material = &jpeg_scene.meshes[0].surface.materials[0];
+    let jpeg_texture = jpeg_material.diffuse_texture.as_deref().unwrap();
+    let pairs = texture
+        .texels()
+        .iter()
+        .zip(jpeg_texture.texels())
+        .enumerate();
+    let inner = |k: usize| (4..12).contains(&(k % 16)) && (4..12).contains(&(k / 64 % 16));
+    for (k, (png, jpeg)) in pairs.filter(|(k, _)| inner(*k)) {
+        assert!(
+            (*png - *jpeg).abs().max_element() <= 0.02,
+            "texel {k}: {png} against {jpeg}"
+        );
+    }
+    assert_eq!(
+        fs::read(d.join("g.exr")).unwrap(),
+        fs::read(d.join("e.exr")).unwrap()
+    );
+}
+
+/// `wrap.glb`: Blender's MIRROR and EXTEND image extensions are glTF's MIRRORED_REPEAT and
+/// CLAMP_TO_EDGE, and each plane's texture is sampled so: at UV (1.875, 0.125), in the second tile
+/// along `u`, mirroring reads column 0 of make_gltf.py's bottom row and clamping column 3.
+#[test]
+fn samplers_wrap_modes_are_read() {
+    let scene = Scene::load(&gltf_dir().join("wrap.glb")).unwrap();
+    let textures: Vec<_> = scene
+        .meshes
+        .iter()
+        .map(|m| {
+            m.surface.materials[m.surface.triangle_materials[0] as usize]
+                .diffuse_texture
+                .clone()
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(textures[0].wrap(), [Wrap::MirroredRepeat; 2]);
+    assert_eq!(textures[1].wrap(), [Wrap::ClampToEdge; 2]);
+    // v up: v = 0.125 is the bottom row's centre (row 3), and in the second tile mirrored too.
+    let mirrored = textures[0].sample(Vec2::new(1.875, 0.125));
+    let clamped = textures[1].sample(Vec2::new(1.875, 0.125));
+    let bottom_row = 48 * 64;
+    assert_eq!(mirrored, textures[0].texels()[bottom_row]);
+    assert_eq!(clamped, textures[1].texels()[bottom_row + 63]);
+}
+
+/// A TOML `[gltf]` table takes the whole file (meshes, nodes, camera, animation) and the tables
+/// beside it override it (`[image]`, `[camera]`, `[[light]]`) or add to it (`[[mesh]]`,
+/// `[[instance]]`); its `fps` and `camera` are the flags', which take their place.
+#[test]
+fn a_toml_gltf_table_takes_the_file_and_the_tables_beside_it_override_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let glb = gltf_dir().join("hierarchy.glb");
+    let shot = |extra: &str| {
+        let toml = format!("[gltf]\npath = \"{}\"\n{extra}", glb.display());
+        fs::write(d.join("shot.toml"), toml).unwrap();
+        Scene::load(&d.join("shot.toml")).unwrap()
+    };
+    let direct = Scene::load(&glb).unwrap();
+    let whole = shot("");
+    assert_eq!(whole.camera, direct.camera);
+    assert_eq!(whole.instances.len(), direct.instances.len());
+    assert_eq!(whole.animation.instances.len(), 1);
+    // The file's fps: frame 6 at 12 fps is frame 12 at the default 24.
+    let (mut at_12, mut at_24) = (shot("fps = 12\n"), direct);
+    at_12.set_frame(6.0);
+    at_24.set_frame(12.0);
+    assert_eq!(at_12.pose(), at_24.pose());
+    // [image] keeps the file's camera and field of view at its size.
+    let sized = shot("[image]\nwidth = 320\nheight = 180\n");
+    assert_eq!((sized.camera.width, sized.camera.height), (320, 180));
+    assert_eq!(sized.camera.position, whole.camera.position);
+    assert_eq!(sized.camera.fov_y, whole.camera.fov_y);
+    // [camera] replaces it; [[light]] is the scene's light; a TOML instance comes after the file's.
+    let overridden = shot(
+        "[camera]\nposition = [0.0, 1.0, 9.0]\n[[light]]\ntype = \"directional\"\n\
+         direction = [0.0, -1.0, 0.0]\n[[mesh]]\nname = \"ground\"\nbuiltin = \"plane\"\n\
+         [[instance]]\nmesh = \"ground\"\n",
+    );
+    assert_eq!(overridden.camera.position, DVec3::new(0.0, 1.0, 9.0));
+    assert_eq!(overridden.lighting.lights.len(), 1);
+    assert_eq!(overridden.instances.len(), whole.instances.len() + 1);
+    let ground = overridden.instances.last().unwrap();
+    assert_eq!(overridden.meshes[ground.mesh].name, "ground");
+    // The same image as the file itself, and --camera picks among the file's cameras.
+    let size = ["--width", "96", "--height", "72", "-q", "--channels", "Z"];
+    fs::write(
+        d.join("shot.toml"),
+        format!("[gltf]\npath = \"{}\"\nfps = 12\n", glb.display()),
+    )
+    .unwrap();
+    let frame = ["--frame", "6"];
+    quatrace_ok(
+        d,
+        &[
+            &["render", "shot.toml", "-o", "t.exr"],
+            &size[..],
+            &frame,
+            &["--camera", "0"],
+        ]
+        .concat(),
+    );
+    let glb_path = glb.to_str().unwrap();
+    quatrace_ok(
+        d,
+        &[
+            &["render", glb_path, "-o", "g.exr", "--frame", "12"],
+            &size[..],
+        ]
+        .concat(),
+    );
+    let (t, g) = (read_exr(&d.join("t.exr")), read_exr(&d.join("g.exr")));
+    assert_eq!(t.channel("Z"), g.channel("Z"));
+    assert!(t.channel("Z").iter().any(|z| z.is_finite()));
+    let out = quatrace(
+        d,
+        &["render", "shot.toml", "--camera", "Nope", "-o", "x.exr"],
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--camera Nope"));
+    fs::write(
+        d.join("plain.toml"),
+        "[[mesh]]\nname = \"m\"\nbuiltin = \"cube\"\n",
+    )
+    .unwrap();
+    let out = quatrace(d, &["render", "plain.toml", "--camera", "0", "-o", "x.exr"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("plain.toml: --camera") && stderr.contains("no [gltf]"),
+        "{stderr}"
+    );
 }

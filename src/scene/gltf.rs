@@ -1,8 +1,9 @@
 //! glTF 2.0 scenes (`.gltf`, `.glb`) through the `gltf` crate: meshes, the node hierarchy composed
-//! as quaternion products and sandwiches, perspective cameras and base colours. Every index and
-//! byte range the crate would trust is checked first, so that a damaged file is an error naming
-//! its glTF path, never a panic.
+//! as quaternion products and sandwiches, perspective cameras, base colours and their textures,
+//! punctual lights and node animation. Every index and byte range the crate would trust is checked
+//! first, so that a damaged file is an error naming its glTF path, never a panic.
 
+use super::material::{Texture, Wrap};
 use super::{
     framing_camera, world_bounds, Animation, InputFile, Instance, Key, Material, Mesh, Scene,
     SceneError, Track, MAX_COORDINATE,
@@ -11,28 +12,41 @@ use crate::camera::Camera;
 use crate::lighting::{Light, Lighting};
 use crate::quat::Quaternion;
 use crate::transform::InstanceTransform;
-use glam::{DMat3, DQuat, DVec3, Vec3};
+use glam::{DMat3, DQuat, DVec3, Vec2, Vec3};
 use gltf::json;
 use std::collections::HashMap;
 use std::path::Path;
+use std::sync::Arc;
 
 /// The image width when neither the scene nor the flags give a size (the height follows the
 /// camera's aspect ratio).
 const DEFAULT_WIDTH: u32 = 640;
 
 /// How a glTF file is read: which camera, and how many frames a second of its animation holds.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct GltfOptions {
     pub camera: CameraChoice,
-    /// `--fps`: frame `F` is the animation at `F / fps` seconds.
-    pub fps: f64,
+    /// `--fps`: frame `F` is the animation at `F / fps` seconds ([`DEFAULT_FPS`] if not given).
+    pub fps: Option<f64>,
 }
 
-impl Default for GltfOptions {
-    fn default() -> Self {
-        Self {
-            camera: CameraChoice::First,
-            fps: 24.0,
+/// Frames per second of a glTF animation when neither the flags nor the TOML give them.
+pub const DEFAULT_FPS: f64 = 24.0;
+
+impl GltfOptions {
+    /// Frames per second of the animation.
+    pub fn fps(&self) -> f64 {
+        self.fps.unwrap_or(DEFAULT_FPS)
+    }
+
+    /// These options with those of `flags` given on the command line in their place.
+    pub fn overridden_by(&self, flags: &GltfOptions) -> GltfOptions {
+        GltfOptions {
+            camera: match &flags.camera {
+                CameraChoice::First => self.camera.clone(),
+                named => named.clone(),
+            },
+            fps: flags.fps.or(self.fps),
         }
     }
 }
@@ -101,9 +115,13 @@ pub fn load(path: &Path, options: &GltfOptions) -> Result<Scene, SceneError> {
     let buffers = buffers(path, &root, base, blob, &mut inputs)?;
     check_accessors(path, &root, &buffers)?;
     let mut warnings = Vec::new();
-    let materials: Vec<Material> = document.materials().map(|m| material(&m)).collect();
+    let textures = base_color_textures(path, &root, &buffers, base, &mut inputs)?;
+    let materials: Vec<Material> = (document.materials())
+        .zip(&textures)
+        .map(|(m, texture)| material(&m, texture))
+        .collect();
     let meshes = (document.meshes())
-        .map(|m| mesh(path, &m, &buffers, &materials, &mut warnings))
+        .map(|m| mesh(path, &m, &buffers, &materials, &textures, &mut warnings))
         .collect::<Result<Vec<_>, _>>()?;
     let channels = channels(path, &document, &buffers, &mut warnings)?;
     let mut walk = Walk {
@@ -134,7 +152,7 @@ pub fn load(path: &Path, options: &GltfOptions) -> Result<Scene, SceneError> {
         file: path,
         nodes: document.nodes().collect(),
         channels: &channels,
-        fps: options.fps,
+        fps: options.fps(),
     };
     let mut animation = Animation::default();
     for (i, node_path) in instance_paths.iter().enumerate() {
@@ -463,6 +481,39 @@ fn check_indices(path: &Path, root: &json::Root) -> Result<(), SceneError> {
             }
         }
     }
+    for (m, material) in root.materials.iter().enumerate() {
+        if let Some(info) = &material.pbr_metallic_roughness.base_color_texture {
+            let at = format!("materials[{m}].pbrMetallicRoughness.baseColorTexture.index");
+            in_range("texture", info.index.value(), root.textures.len(), at)?;
+        }
+    }
+    for (t, texture) in root.textures.iter().enumerate() {
+        let at = |key: &str| format!("textures[{t}].{key}");
+        in_range(
+            "image",
+            texture.source.value(),
+            root.images.len(),
+            at("source"),
+        )?;
+        if let Some(sampler) = &texture.sampler {
+            in_range(
+                "sampler",
+                sampler.value(),
+                root.samplers.len(),
+                at("sampler"),
+            )?;
+        }
+    }
+    for (i, image) in root.images.iter().enumerate() {
+        if let Some(view) = &image.buffer_view {
+            in_range(
+                "buffer view",
+                view.value(),
+                root.buffer_views.len(),
+                format!("images[{i}].bufferView"),
+            )?;
+        }
+    }
     for (a, accessor) in root.accessors.iter().enumerate() {
         if let Some(view) = &accessor.buffer_view {
             in_range(
@@ -577,33 +628,9 @@ fn buffers(
             None => blob.take().ok_or_else(|| {
                 error(path, &at, "has no uri and the file has no GLB binary chunk")
             })?,
-            Some(uri) if uri.starts_with("data:") => {
-                let data = uri.split_once(";base64,").map(|(_, d)| d).ok_or_else(|| {
-                    error(path, format!("{at}.uri"), "a data URI that is not base64")
-                })?;
-                base64::decode(data)
-                    .map_err(|e| error(path, format!("{at}.uri"), format!("bad base64: {e}")))?
-            }
             Some(uri) => {
-                let decoded = urlencoding::decode(uri).map_err(|e| {
-                    error(path, format!("{at}.uri"), format!("not a valid URI: {e}"))
-                })?;
-                let file = base.join(decoded.as_ref());
-                if let Some(problem) = super::unreadable_input(&file) {
-                    return Err(error(
-                        path,
-                        format!("{at}.uri"),
-                        format!("the buffer file {} {problem}", file.display()),
-                    ));
-                }
-                inputs.push(InputFile::new(&file, format!("buffer {b} of the glTF")));
-                std::fs::read(&file).map_err(|e| {
-                    error(
-                        path,
-                        format!("{at}.uri"),
-                        format!("cannot read the buffer file {}: {e}", file.display()),
-                    )
-                })?
+                let role = format!("buffer {b} of the glTF");
+                uri_bytes(path, &format!("{at}.uri"), uri, base, inputs, role)?
             }
         };
         let length = buffer.byte_length.0 as usize;
@@ -622,9 +649,136 @@ fn buffers(
     Ok(out)
 }
 
+/// The bytes a buffer's or an image's `uri` names: an embedded base64 `data:` URI, or a file
+/// relative to the scene (percent-decoded), which becomes one of the run's inputs as `role`.
+fn uri_bytes(
+    path: &Path,
+    at: &str,
+    uri: &str,
+    base: &Path,
+    inputs: &mut Vec<InputFile>,
+    role: String,
+) -> Result<Vec<u8>, SceneError> {
+    if uri.starts_with("data:") {
+        let data = (uri.split_once(";base64,").map(|(_, d)| d))
+            .ok_or_else(|| error(path, at, "a data URI that is not base64"))?;
+        return base64::decode(data).map_err(|e| error(path, at, format!("bad base64: {e}")));
+    }
+    let decoded =
+        urlencoding::decode(uri).map_err(|e| error(path, at, format!("not a valid URI: {e}")))?;
+    let file = base.join(decoded.as_ref());
+    if let Some(problem) = super::unreadable_input(&file) {
+        return Err(error(
+            path,
+            at,
+            format!("the {role}, {}, {problem}", file.display()),
+        ));
+    }
+    let bytes = std::fs::read(&file).map_err(|e| {
+        error(
+            path,
+            at,
+            format!("cannot read the {role}, {}: {e}", file.display()),
+        )
+    })?;
+    inputs.push(InputFile::new(&file, role));
+    Ok(bytes)
+}
+
+/// A material's base colour texture, wrapped by its texture's sampler, and the `TEXCOORD_n` set
+/// it is read at.
+#[derive(Clone)]
+struct BaseColorTexture {
+    texture: Arc<Texture>,
+    uv_set: u32,
+}
+
+/// Each material's base colour texture, if it has one. Each image is decoded once (PNG or JPEG,
+/// sRGB to linear) and shared by the textures that show it; the samplers' filters are not read
+/// (lookups are bilinear).
+fn base_color_textures(
+    path: &Path,
+    root: &json::Root,
+    buffers: &[Vec<u8>],
+    base: &Path,
+    inputs: &mut Vec<InputFile>,
+) -> Result<Vec<Option<BaseColorTexture>>, SceneError> {
+    let mut images: HashMap<usize, Texture> = HashMap::new();
+    let mut out = Vec::new();
+    for material in &root.materials {
+        let Some(info) = &material.pbr_metallic_roughness.base_color_texture else {
+            out.push(None);
+            continue;
+        };
+        let texture = &root.textures[info.index.value()];
+        let image = texture.source.value();
+        if !images.contains_key(&image) {
+            let decoded = decode_image(path, root, image, buffers, base, inputs)?;
+            images.insert(image, decoded);
+        }
+        let [u, v] = match &texture.sampler {
+            Some(sampler) => sampler_wrap(path, root, sampler.value())?,
+            None => [Wrap::Repeat; 2],
+        };
+        out.push(Some(BaseColorTexture {
+            texture: Arc::new(images[&image].clone().with_wrap(u, v)),
+            uv_set: info.tex_coord,
+        }));
+    }
+    Ok(out)
+}
+
+/// `images[i]` decoded, from its buffer view or its `uri`.
+fn decode_image(
+    path: &Path,
+    root: &json::Root,
+    i: usize,
+    buffers: &[Vec<u8>],
+    base: &Path,
+    inputs: &mut Vec<InputFile>,
+) -> Result<Texture, SceneError> {
+    let at = format!("images[{i}]");
+    let image = &root.images[i];
+    let bytes = match (&image.buffer_view, image.uri.as_deref()) {
+        (Some(view), _) => {
+            // In range: checked with the accessors' views.
+            let view = &root.buffer_views[view.value()];
+            let start = view.byte_offset.map_or(0, |o| o.0) as usize;
+            buffers[view.buffer.value()][start..start + view.byte_length.0 as usize].to_vec()
+        }
+        (None, Some(uri)) => {
+            let role = format!("image {i} of the glTF");
+            uri_bytes(path, &format!("{at}.uri"), uri, base, inputs, role)?
+        }
+        (None, None) => return Err(error(path, &at, "has neither a uri nor a bufferView")),
+    };
+    Texture::decode(&bytes).map_err(|e| error(path, at, format!("cannot decode the image: {e}")))
+}
+
+/// `samplers[k]`'s `wrapS` and `wrapT`.
+fn sampler_wrap(path: &Path, root: &json::Root, k: usize) -> Result<[Wrap; 2], SceneError> {
+    use json::texture::WrappingMode;
+    let sampler = &root.samplers[k];
+    let wrap = |mode: &json::validation::Checked<WrappingMode>, key: &str| match mode {
+        json::validation::Checked::Valid(WrappingMode::Repeat) => Ok(Wrap::Repeat),
+        json::validation::Checked::Valid(WrappingMode::ClampToEdge) => Ok(Wrap::ClampToEdge),
+        json::validation::Checked::Valid(WrappingMode::MirroredRepeat) => Ok(Wrap::MirroredRepeat),
+        json::validation::Checked::Invalid => Err(error(
+            path,
+            format!("samplers[{k}].{key}"),
+            "not a wrap mode (10497 REPEAT, 33071 CLAMP_TO_EDGE or 33648 MIRRORED_REPEAT)",
+        )),
+    };
+    Ok([
+        wrap(&sampler.wrap_s, "wrapS")?,
+        wrap(&sampler.wrap_t, "wrapT")?,
+    ])
+}
+
 /// Checks that the accessors read have the types the crate reads them as (it reads bytes as
 /// the type it expects, past the data when the file's type is smaller): positions and normals
-/// `FLOAT VEC3`, indices unsigned `SCALAR`s, key times `FLOAT SCALAR`, translations `FLOAT VEC3`,
+/// `FLOAT VEC3`, texture coordinates `VEC2` of floats or normalised unsigned bytes or shorts,
+/// indices unsigned `SCALAR`s, key times `FLOAT SCALAR`, translations `FLOAT VEC3`,
 /// rotations `VEC4`.
 fn check_accessor_types(path: &Path, root: &json::Root) -> Result<(), SceneError> {
     use json::accessor::{ComponentType as C, Type as T};
@@ -654,16 +808,16 @@ fn check_accessor_types(path: &Path, root: &json::Root) -> Result<(), SceneError
         for (p, primitive) in mesh.primitives.iter().enumerate() {
             let at = format!("meshes[{m}].primitives[{p}]");
             for (semantic, index) in &primitive.attributes {
-                if let Valid(json::mesh::Semantic::Positions | json::mesh::Semantic::Normals) =
-                    semantic
-                {
-                    check(
-                        index.value(),
-                        format!("{at}.attributes"),
-                        &[T::Vec3],
-                        &[C::F32],
-                    )?;
-                }
+                let (kinds, components): (&[T], &[C]) = match semantic {
+                    Valid(json::mesh::Semantic::Positions | json::mesh::Semantic::Normals) => {
+                        (&[T::Vec3], &[C::F32])
+                    }
+                    Valid(json::mesh::Semantic::TexCoords(_)) => {
+                        (&[T::Vec2], &[C::F32, C::U8, C::U16])
+                    }
+                    _ => continue,
+                };
+                check(index.value(), format!("{at}.attributes"), kinds, components)?;
             }
             if let Some(indices) = &primitive.indices {
                 check(
@@ -763,6 +917,7 @@ fn mesh(
     source: &gltf::Mesh,
     buffers: &[Vec<u8>],
     materials: &[Material],
+    textures: &[Option<BaseColorTexture>],
     warnings: &mut Vec<String>,
 ) -> Result<Mesh, SceneError> {
     use gltf::mesh::Mode;
@@ -777,8 +932,8 @@ fn mesh(
         triangle_colors: Vec::new(),
         surface: Default::default(),
     };
-    let mut any_normals = false;
-    let mut corner_normals = Vec::new();
+    let (mut any_normals, mut any_uvs) = (false, false);
+    let (mut corner_normals, mut corner_uvs) = (Vec::new(), Vec::new());
     for primitive in source.primitives() {
         let at = format!(
             "meshes[{}].primitives[{}]",
@@ -825,6 +980,8 @@ fn mesh(
         }
         let corners = triangulate(primitive.mode(), &indices);
         let normals: Option<Vec<[f32; 3]>> = reader.read_normals().map(Iterator::collect);
+        let texture = (primitive.material().index()).and_then(|m| textures[m].as_ref());
+        let uvs = primitive_uvs(path, &at, &reader, texture, warnings)?;
         let color = base_color(&primitive.material());
         // glTF's default material (used where none is named) comes after the file's.
         let material_index = primitive.material().index().unwrap_or(materials.len()) as u32;
@@ -843,10 +1000,16 @@ fn mesh(
             };
             any_normals |= normals.is_some();
             corner_normals.push(triangle.map(normal));
+            let uv = |i: u32| uvs.as_ref().map_or(Vec2::ZERO, |uvs| uvs[i as usize]);
+            any_uvs |= uvs.is_some();
+            corner_uvs.push(triangle.map(uv));
         }
     }
     if any_normals {
         mesh.surface.corner_normals = corner_normals;
+    }
+    if any_uvs {
+        mesh.surface.corner_uvs = corner_uvs;
     }
     mesh.surface.materials = materials.to_vec();
     mesh.surface.materials.push(Material {
@@ -854,6 +1017,39 @@ fn mesh(
         ..Material::default()
     });
     Ok(mesh)
+}
+
+/// A primitive's texture coordinates, as quatrace's `(u, 1 − v)` (glTF's `v` points down the
+/// image, OBJ's and quatrace's up): the set its material's base colour texture reads, else
+/// `TEXCOORD_0` if it has one. A textured primitive without its set is warned about (and sampled
+/// at the texture's corner).
+fn primitive_uvs<'a, F: Clone + Fn(gltf::Buffer<'a>) -> Option<&'a [u8]>>(
+    path: &Path,
+    at: &str,
+    reader: &gltf::mesh::Reader<'a, 'a, F>,
+    texture: Option<&BaseColorTexture>,
+    warnings: &mut Vec<String>,
+) -> Result<Option<Vec<Vec2>>, SceneError> {
+    let set = texture.map_or(0, |t| t.uv_set);
+    let Some(uvs) = reader.read_tex_coords(set) else {
+        if texture.is_some() {
+            warnings.push(format!(
+                "{}: {at}: its material's base colour texture reads TEXCOORD_{set}, which the \
+                 primitive does not have",
+                path.display()
+            ));
+        }
+        return Ok(None);
+    };
+    let uvs: Vec<Vec2> = uvs.into_f32().map(|[u, v]| Vec2::new(u, 1.0 - v)).collect();
+    if let Some(bad) = uvs.iter().find(|uv| !uv.is_finite()) {
+        return Err(error(
+            path,
+            format!("{at}.attributes.TEXCOORD_{set}"),
+            format!("holds {:?}, not finite", [bad.x, 1.0 - bad.y]),
+        ));
+    }
+    Ok(Some(uvs))
 }
 
 /// The triangles of a primitive's index list.
@@ -882,10 +1078,10 @@ fn triangulate(mode: gltf::mesh::Mode, indices: &[u32]) -> Vec<[u32; 3]> {
     }
 }
 
-/// A glTF material as quatrace's: the base colour is the diffuse colour, `emissiveFactor` the
-/// emission, and a metallic (≥ 0.9), smooth (roughness ≤ 0.1) surface a mirror whose reflectance
-/// is its base colour's mean.
-fn material(source: &gltf::Material) -> Material {
+/// A glTF material as quatrace's: the base colour factor (times the base colour texture) is the
+/// diffuse colour, `emissiveFactor` the emission, and a metallic (≥ 0.9), smooth (roughness ≤ 0.1)
+/// surface a mirror whose reflectance is its base colour factor's mean.
+fn material(source: &gltf::Material, texture: &Option<BaseColorTexture>) -> Material {
     let pbr = source.pbr_metallic_roughness();
     let color = base_color(source);
     let mirror = pbr.metallic_factor() >= 0.9 && pbr.roughness_factor() <= 0.1;
@@ -894,6 +1090,7 @@ fn material(source: &gltf::Material) -> Material {
         emission: Vec3::from(source.emissive_factor()),
         specular: if mirror { color } else { Vec3::ZERO },
         illumination: if mirror { 3 } else { 2 },
+        diffuse_texture: texture.as_ref().map(|t| t.texture.clone()),
         ..Material::default()
     }
 }
@@ -1188,10 +1385,9 @@ pub fn baked_mesh(
         triangle_colors: Vec::new(),
         surface: Default::default(),
     };
-    let has_normals = scene
-        .meshes
-        .iter()
-        .any(|m| !m.surface.corner_normals.is_empty());
+    let has = |corners: fn(&Mesh) -> bool| scene.meshes.iter().any(corners);
+    let has_normals = has(|m| !m.surface.corner_normals.is_empty());
+    let has_uvs = has(|m| !m.surface.corner_uvs.is_empty());
     for instance in &scene.instances {
         let source = &scene.meshes[instance.mesh];
         let transform = &instance.transform;
@@ -1202,9 +1398,9 @@ pub fn baked_mesh(
                 .map(|p| transform.world_from_local_point(p.as_dvec3()).as_vec3()),
         );
         let normals = transform.normal_matrix();
-        for (t, &[a, b, c]) in source.triangles.iter().enumerate() {
-            let corners = if flip { [a, c, b] } else { [a, b, c] };
-            mesh.triangles.push(corners.map(|v| first + v));
+        for (t, &corners) in source.triangles.iter().enumerate() {
+            mesh.triangles
+                .push(flipped(corners, flip).map(|v| first + v));
             mesh.triangle_colors.push(source.triangle_color(t));
             let material = source
                 .surface
@@ -1221,11 +1417,13 @@ pub fn baked_mesh(
                     .copied()
                     .unwrap_or_default();
                 let world = corner.map(|n| (normals * n.as_dvec3()).normalize_or_zero().as_vec3());
-                mesh.surface.corner_normals.push(if flip {
-                    [world[0], world[2], world[1]]
-                } else {
-                    world
-                });
+                mesh.surface.corner_normals.push(flipped(world, flip));
+            }
+            if has_uvs {
+                let uvs = source.surface.corner_uvs.get(t).copied();
+                mesh.surface
+                    .corner_uvs
+                    .push(flipped(uvs.unwrap_or_default(), flip));
             }
         }
     }
@@ -1233,4 +1431,14 @@ pub fn baked_mesh(
         mesh.surface.materials = first.surface.materials.clone();
     }
     Ok((mesh, scene.warnings, scene.inputs))
+}
+
+/// A triangle's corner values in the order of its corners, flipped (the second and third
+/// swapped) as a mirrored triangle's winding is.
+fn flipped<T: Copy>([a, b, c]: [T; 3], flip: bool) -> [T; 3] {
+    if flip {
+        [a, c, b]
+    } else {
+        [a, b, c]
+    }
 }

@@ -1,5 +1,5 @@
 //! Surfaces from OBJ/MTL: per-corner normals and texture coordinates, materials (`Kd Ks Ns Ke d
-//! illum map_Kd`) and PNG textures sampled bilinearly.
+//! illum map_Kd`) and PNG or JPEG textures sampled bilinearly with a wrap mode per axis.
 
 use glam::{Vec2, Vec3};
 use std::path::Path;
@@ -91,19 +91,75 @@ impl Surface {
     }
 }
 
-/// An RGB texture in linear light, row 0 at the top of the image (`v = 1`).
-#[derive(Clone, Debug, PartialEq)]
+/// How a texture coordinate outside [0, 1] finds its texel (glTF's sampler `wrapS`/`wrapT`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Wrap {
+    /// The texture tiles the plane (OBJ's and glTF's default).
+    #[default]
+    Repeat,
+    /// Coordinates are clamped to the edge texels.
+    ClampToEdge,
+    /// Every other tile is mirrored, so neighbouring tiles meet edge to edge.
+    MirroredRepeat,
+}
+
+impl Wrap {
+    /// The texel index `i` (any integer) selects in a row of `n` texels.
+    fn texel(self, i: i64, n: i64) -> usize {
+        let k = match self {
+            Wrap::Repeat => i.rem_euclid(n),
+            Wrap::ClampToEdge => i.clamp(0, n - 1),
+            Wrap::MirroredRepeat => {
+                let k = i.rem_euclid(2 * n);
+                if k < n {
+                    k
+                } else {
+                    2 * n - 1 - k
+                }
+            }
+        };
+        k as usize
+    }
+
+    /// `t` brought into one period of the wrap (exact for the repeats, whose periods are 1 and
+    /// 2; the identity for the clamp), so that large coordinates keep their fraction's precision.
+    fn reduce(self, t: f32) -> f32 {
+        match self {
+            Wrap::Repeat => t.rem_euclid(1.0),
+            Wrap::ClampToEdge => t.clamp(0.0, 1.0),
+            Wrap::MirroredRepeat => t.rem_euclid(2.0),
+        }
+    }
+}
+
+/// An RGB texture in linear light, row 0 at the top of the image (`v = 1`). Clones share the
+/// texels.
+#[derive(Clone, PartialEq)]
 pub struct Texture {
     width: usize,
     height: usize,
-    texels: Vec<Vec3>,
+    texels: Arc<[Vec3]>,
+    /// Along `u` and along `v`.
+    wrap: [Wrap; 2],
 }
 
-/// Texels a texture may have (16384 × 8192, 1.5 GiB once decoded to linear RGB): a larger PNG is
-/// refused before its pixels are allocated.
+/// Size and wrap only: the texels would flood a log (and the scene's content hash reads them
+/// itself, through [`Texture::texels`]).
+impl std::fmt::Debug for Texture {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "Texture({}×{}, {:?})",
+            self.width, self.height, self.wrap
+        )
+    }
+}
+
+/// Texels a texture may have (16384 × 8192, 1.5 GiB once decoded to linear RGB): a larger image
+/// is refused before its pixels are allocated.
 pub const MAX_TEXELS: u64 = 1 << 27;
 
-/// The linear value of an 8-bit sRGB code.
+/// The linear value of an 8-bit sRGB code (IEC 61966-2-1).
 fn linear_from_srgb8(code: u8) -> f32 {
     let c = f32::from(code) / 255.0;
     if c <= 0.04045 {
@@ -113,14 +169,59 @@ fn linear_from_srgb8(code: u8) -> f32 {
     }
 }
 
+/// An error unless `width × height` is at most [`MAX_TEXELS`].
+fn check_size(width: u64, height: u64) -> Result<(), String> {
+    if width * height > MAX_TEXELS {
+        return Err(format!(
+            "the image is {width} × {height} texels, more than the {MAX_TEXELS} \
+             (16384 × 8192) a texture may have"
+        ));
+    }
+    Ok(())
+}
+
+/// Linear texels from 8-bit sRGB samples of `channels` per pixel (grey, grey + alpha, RGB or
+/// RGBA; alpha is ignored).
+fn texels_from_srgb8(samples: &[u8], channels: usize) -> Vec<Vec3> {
+    let table: Vec<f32> = (0..=255).map(linear_from_srgb8).collect();
+    samples
+        .chunks_exact(channels)
+        .map(|px| {
+            let rgb = if channels >= 3 {
+                [px[0], px[1], px[2]]
+            } else {
+                [px[0]; 3]
+            };
+            Vec3::from(rgb.map(|c| table[usize::from(c)]))
+        })
+        .collect()
+}
+
 impl Texture {
-    /// A texture of `width × height` linear texels, row by row from the top.
+    /// A texture of `width × height` linear texels, row by row from the top, repeating.
     pub fn new(width: usize, height: usize, texels: Vec<Vec3>) -> Option<Self> {
-        (width > 0 && height > 0 && texels.len() == width * height).then_some(Self {
+        (width > 0 && height > 0 && texels.len() == width * height).then(|| Self {
             width,
             height,
-            texels,
+            texels: texels.into(),
+            wrap: [Wrap::Repeat; 2],
         })
+    }
+
+    /// The same texels wrapped by `u` along `u` and `v` along `v`.
+    pub fn with_wrap(mut self, u: Wrap, v: Wrap) -> Self {
+        self.wrap = [u, v];
+        self
+    }
+
+    /// The wrap along `u` and along `v`.
+    pub fn wrap(&self) -> [Wrap; 2] {
+        self.wrap
+    }
+
+    /// Every texel, row by row from the top.
+    pub fn texels(&self) -> &[Vec3] {
+        &self.texels
     }
 
     /// The built-in `"checker"`: one period of a light and a dark grey square each way (16 × 16
@@ -139,57 +240,75 @@ impl Texture {
         Self::new(16, 16, texels).expect("16 × 16 texels")
     }
 
-    /// Reads an 8-bit sRGB PNG (grey, grey + alpha, RGB or RGBA; alpha is ignored) of at most
-    /// [`MAX_TEXELS`] texels.
-    pub fn load_png(path: &Path) -> Result<Self, String> {
+    /// Reads an image file ([`Texture::decode`]).
+    pub fn load(path: &Path) -> Result<Self, String> {
         if let Some(problem) = super::unreadable_input(path) {
             return Err(format!("it {problem}"));
         }
-        let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
-        let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
-        decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-        let mut reader = decoder.read_info().map_err(|e| e.to_string())?;
-        let (width, height) = (reader.info().width, reader.info().height);
-        if u64::from(width) * u64::from(height) > MAX_TEXELS {
-            return Err(format!(
-                "the image is {width} × {height} texels, more than the {MAX_TEXELS} \
-                 (16384 × 8192) a texture may have"
-            ));
+        let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+        Self::decode(&bytes)
+    }
+
+    /// Decodes an 8-bit sRGB PNG or a baseline or progressive JPEG (told apart by their
+    /// signatures) of at most [`MAX_TEXELS`] texels into linear RGB.
+    pub fn decode(bytes: &[u8]) -> Result<Self, String> {
+        if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+            Self::decode_png(bytes)
+        } else if bytes.starts_with(&[0xff, 0xd8, 0xff]) {
+            Self::decode_jpeg(bytes)
+        } else {
+            Err("neither a PNG nor a JPEG image (its first bytes are neither signature)".into())
         }
+    }
+
+    fn decode_png(bytes: &[u8]) -> Result<Self, String> {
+        let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+        decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+        let mut reader = decoder.read_info().map_err(|e| format!("PNG: {e}"))?;
+        let (width, height) = (reader.info().width, reader.info().height);
+        check_size(width.into(), height.into())?;
         let size = reader
             .output_buffer_size()
             .ok_or("the image is too large")?;
-        let mut bytes = vec![0; size];
-        let info = reader.next_frame(&mut bytes).map_err(|e| e.to_string())?;
-        let channels = info.color_type.samples();
-        let texels = bytes[..info.buffer_size()]
-            .chunks_exact(channels)
-            .map(|px| {
-                let rgb = if channels >= 3 {
-                    [px[0], px[1], px[2]]
-                } else {
-                    [px[0]; 3]
-                };
-                Vec3::from(rgb.map(linear_from_srgb8))
-            })
-            .collect();
+        let mut samples = vec![0; size];
+        let info = reader
+            .next_frame(&mut samples)
+            .map_err(|e| format!("PNG: {e}"))?;
+        let texels = texels_from_srgb8(&samples[..info.buffer_size()], info.color_type.samples());
         Self::new(info.width as usize, info.height as usize, texels)
             .ok_or_else(|| "the image is empty".to_string())
     }
 
-    /// Bilinear lookup at `uv`, repeating outside [0, 1]; texel centres sit at `(k + ½)/size`.
+    fn decode_jpeg(bytes: &[u8]) -> Result<Self, String> {
+        use zune_core::{bytestream::ZCursor, colorspace::ColorSpace, options::DecoderOptions};
+        let options = (DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::RGB))
+            .set_max_width(usize::from(u16::MAX))
+            .set_max_height(usize::from(u16::MAX));
+        let mut decoder = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
+        decoder
+            .decode_headers()
+            .map_err(|e| format!("JPEG: {e:?}"))?;
+        let (width, height) = decoder.dimensions().ok_or("JPEG: no frame header")?;
+        check_size(width as u64, height as u64)?;
+        let samples = decoder.decode().map_err(|e| format!("JPEG: {e:?}"))?;
+        let texels = texels_from_srgb8(&samples, 3);
+        Self::new(width, height, texels).ok_or_else(|| "the image is empty".to_string())
+    }
+
+    /// Bilinear lookup at `uv`, `v` pointing up, the texel centres at `(k + ½)/size`, with the
+    /// texture's wrap along each axis (wrapping the texel indices, as OpenGL's samplers do).
     pub fn sample(&self, uv: Vec2) -> Vec3 {
-        let x = uv.x.rem_euclid(1.0) * self.width as f32 - 0.5;
-        let y = (1.0 - uv.y).rem_euclid(1.0) * self.height as f32 - 0.5;
+        let [wrap_u, wrap_v] = self.wrap;
+        let x = wrap_u.reduce(uv.x) * self.width as f32 - 0.5;
+        let y = wrap_v.reduce(1.0 - uv.y) * self.height as f32 - 0.5;
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
-        let texel = |i: f32, j: f32| {
-            let i = (i as isize).rem_euclid(self.width as isize) as usize;
-            let j = (j as isize).rem_euclid(self.height as isize) as usize;
-            self.texels[j * self.width + i]
-        };
-        let top = texel(x0, y0).lerp(texel(x0 + 1.0, y0), fx);
-        let bottom = texel(x0, y0 + 1.0).lerp(texel(x0 + 1.0, y0 + 1.0), fx);
+        let (i, j) = (x0 as i64, y0 as i64);
+        let (w, h) = (self.width as i64, self.height as i64);
+        let texel =
+            |i: i64, j: i64| self.texels[wrap_v.texel(j, h) * self.width + wrap_u.texel(i, w)];
+        let top = texel(i, j).lerp(texel(i + 1, j), fx);
+        let bottom = texel(i, j + 1).lerp(texel(i + 1, j + 1), fx);
         top.lerp(bottom, fy)
     }
 }
@@ -214,6 +333,97 @@ mod tests {
         assert_eq!(t.sample(Vec2::new(1.25, -0.75)), Vec3::X);
         // Halfway between two texel centres is their mean.
         assert_eq!(t.sample(Vec2::new(0.5, 0.75)), Vec3::splat(0.5));
+    }
+
+    /// One row of four texels, 0.0, 0.1, 0.2, 0.3 grey (an image one texel high).
+    fn row(wrap: Wrap) -> Texture {
+        let texels = (0..4).map(|k| Vec3::splat(k as f32 / 10.0)).collect();
+        Texture::new(4, 1, texels).unwrap().with_wrap(wrap, wrap)
+    }
+
+    #[test]
+    fn each_wrap_mode_finds_its_texel_outside_the_unit_square() {
+        // u = k/4 + 1/8 is texel k's centre; each case is (u, the texel each mode reads there).
+        let cases = [
+            (1.125, [0, 3, 3]),
+            (-0.125, [3, 0, 0]),
+            (2.125, [0, 3, 0]),
+            (1.875, [3, 3, 0]),
+            (-1.125, [3, 0, 3]),
+        ];
+        let modes = [Wrap::Repeat, Wrap::ClampToEdge, Wrap::MirroredRepeat];
+        for (u, texels) in cases {
+            for (mode, k) in modes.into_iter().zip(texels) {
+                assert_eq!(
+                    row(mode).sample(Vec2::new(u, 0.5)),
+                    Vec3::splat(k as f32 / 10.0),
+                    "{mode:?} at u = {u}"
+                );
+            }
+        }
+        // At the edge u = 0, bilinear filtering blends across the seam only when repeating.
+        assert_eq!(
+            row(Wrap::Repeat).sample(Vec2::new(0.0, 0.5)),
+            Vec3::splat(0.15)
+        );
+        assert_eq!(row(Wrap::ClampToEdge).sample(Vec2::ZERO), Vec3::ZERO);
+        assert_eq!(row(Wrap::MirroredRepeat).sample(Vec2::ZERO), Vec3::ZERO);
+        // And v wraps on its own: the row is the whole texture whatever v is.
+        let column = Texture::new(1, 2, vec![Vec3::ONE, Vec3::ZERO]).unwrap();
+        let clamped = column.clone().with_wrap(Wrap::Repeat, Wrap::ClampToEdge);
+        assert_eq!(clamped.sample(Vec2::new(0.5, 7.0)), Vec3::ONE);
+        assert_eq!(clamped.sample(Vec2::new(0.5, -7.0)), Vec3::ZERO);
+        assert_eq!(column.sample(Vec2::new(0.5, 7.25)), Vec3::ZERO);
+    }
+
+    /// An 8 × 4 image of one colour, encoded by the `image` crate.
+    fn encoded(format: image::ImageFormat, rgb: [u8; 3]) -> Vec<u8> {
+        let picture = image::RgbImage::from_pixel(8, 4, image::Rgb(rgb));
+        let mut bytes = std::io::Cursor::new(Vec::new());
+        picture.write_to(&mut bytes, format).unwrap();
+        bytes.into_inner()
+    }
+
+    #[test]
+    fn png_and_jpeg_decode_to_linear_light() {
+        let rgb = [188, 20, 255];
+        let linear = Vec3::from(rgb.map(linear_from_srgb8));
+        let png = Texture::decode(&encoded(image::ImageFormat::Png, rgb)).unwrap();
+        assert_eq!((png.width, png.height), (8, 4));
+        assert!(png.texels().iter().all(|&t| t == linear));
+        let jpeg = Texture::decode(&encoded(image::ImageFormat::Jpeg, rgb)).unwrap();
+        assert_eq!((jpeg.width, jpeg.height), (8, 4));
+        // JPEG is lossy (chroma is subsampled and quantised): each code within 8 of the colour's.
+        let code = |linear: f32| {
+            let error = |c: u8| (linear_from_srgb8(c) - linear).abs();
+            (0..=255u8)
+                .min_by(|&a, &b| error(a).total_cmp(&error(b)))
+                .unwrap()
+        };
+        let near = |t: Vec3| (0..3).all(|i| code(t[i]).abs_diff(rgb[i]) <= 8);
+        assert!(
+            jpeg.texels().iter().all(|&t| near(t)),
+            "{:?}",
+            jpeg.texels()[0]
+        );
+    }
+
+    #[test]
+    fn images_that_are_neither_broken_nor_too_large_are_refused_with_the_reason() {
+        let not_an_image = Texture::decode(b"GIF89a....").unwrap_err();
+        assert!(
+            not_an_image.contains("neither a PNG nor a JPEG"),
+            "{not_an_image}"
+        );
+        let mut truncated = encoded(image::ImageFormat::Jpeg, [1, 2, 3]);
+        truncated.truncate(truncated.len() / 2);
+        assert!(Texture::decode(&truncated).is_err());
+        // A real JPEG whose frame header is made to claim 65535 × 65535 pixels.
+        let mut huge = encoded(image::ImageFormat::Jpeg, [1, 2, 3]);
+        let frame = huge.windows(2).position(|m| m == [0xff, 0xc0]).unwrap();
+        huge[frame + 5..frame + 9].fill(0xff);
+        let refused = Texture::decode(&huge).unwrap_err();
+        assert!(refused.contains("more than the"), "{refused}");
     }
 
     #[test]

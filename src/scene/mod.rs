@@ -37,7 +37,7 @@ use crate::camera::Camera;
 use crate::lighting::Lighting;
 use crate::transform::InstanceTransform;
 pub use animation::{Animation, InstanceTracks, Key, Track};
-use glam::{DVec3, Vec3};
+use glam::{DVec3, Vec2, Vec3};
 pub use material::{Material, Surface, Texture};
 use std::f64::consts::FRAC_PI_2;
 use std::path::{Path, PathBuf};
@@ -220,6 +220,19 @@ impl Mesh {
         self.triangle_colors.get(i).copied().unwrap_or(self.color)
     }
 
+    /// The barycentric weights `(b1, b2)` of triangle `i`'s second and third corners at `p` (in
+    /// instance space, on or near the triangle's plane): `p − a = b1 (b − a) + b2 (c − a)` for
+    /// the projection of `p` on the plane, `b1 = ((p − a) × (c − a))·n/|n|²` and
+    /// `b2 = ((b − a) × (p − a))·n/|n|²` with `n` the face normal.
+    pub fn barycentrics_at(&self, i: usize, p: DVec3) -> Vec2 {
+        let [a, b, c] = self.triangle_vertices(i).map(|v| v.as_dvec3());
+        let n = face_normal([a, b, c]);
+        let area2 = n.length_squared();
+        let b1 = (p - a).cross(c - a).dot(n) / area2;
+        let b2 = (b - a).cross(p - a).dot(n) / area2;
+        Vec2::new(b1 as f32, b2 as f32)
+    }
+
     /// The unnormalised normal `(b − a) × (c − a)` of triangle `i` (see [`face_normal`]).
     pub fn triangle_normal(&self, i: usize) -> DVec3 {
         face_normal(self.triangle_vertices(i).map(|v| v.as_dvec3()))
@@ -332,14 +345,14 @@ impl Scene {
             budget.take(path, "glTF", file_len(path), LOAD_BYTES_PER_OBJ_BYTE)?;
             return gltf::load(path, gltf);
         }
-        if gltf.camera != gltf::CameraChoice::First {
-            return Err(SceneError::new(
-                path,
-                "--camera",
-                "picks a camera of a glTF scene; this scene is not glTF",
-            ));
-        }
         if is_obj {
+            if gltf.camera != gltf::CameraChoice::First {
+                return Err(SceneError::new(
+                    path,
+                    "--camera",
+                    "picks a camera of a glTF scene; this scene is an OBJ",
+                ));
+            }
             budget.take(path, "OBJ", file_len(path), LOAD_BYTES_PER_OBJ_BYTE)?;
             return Self::from_obj(path);
         }
@@ -359,12 +372,18 @@ impl Scene {
             )
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
-        spec::parse(&text, path, base, budget)
+        spec::parse(&text, path, base, budget, gltf)
     }
 
     /// Parses a TOML scene held in memory; errors name `file`, mesh paths are relative to `base`.
     pub fn from_toml(text: &str, file: &Path, base: &Path) -> Result<Self, SceneError> {
-        spec::parse(text, file, base, LoadBudget::unlimited())
+        spec::parse(
+            text,
+            file,
+            base,
+            LoadBudget::unlimited(),
+            &gltf::GltfOptions::default(),
+        )
     }
 
     /// The built-in default scene.

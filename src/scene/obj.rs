@@ -173,7 +173,7 @@ pub fn load(
     })
 }
 
-/// A tobj material as ours; its `map_Kd` (a PNG, relative to the OBJ) is loaded once for all the
+/// A tobj material as ours; its `map_Kd` (a PNG or JPEG, relative to the OBJ) is loaded once for all the
 /// materials that name it (`textures`), or left out with a warning if it cannot be. A value out of range (a negative or non-finite colour, `Ns` < 0, `d`
 /// outside [0, 1]) is replaced by the default, with a warning naming its key.
 fn material(
@@ -191,7 +191,7 @@ fn material(
         let loaded = textures
             .entry(texture_path)
             .or_insert_with_key(|texture_path| {
-                Texture::load_png(texture_path)
+                Texture::load(texture_path)
                     .map_err(|e| {
                         warnings.push(format!(
                             "{context}: texture {} left out ({e})",
@@ -206,7 +206,13 @@ fn material(
     let mut check = |key: &str, value: Option<[f32; 3]>, default: Vec3| {
         checked(value, colour, key, &context, warnings).map_or(default, Vec3::from)
     };
-    let diffuse = check("Kd", m.diffuse, defaults.diffuse);
+    // A `map_Kd` without `Kd` is the texture as it is (Kd 1), as Blender writes and reads it.
+    let untinted = if diffuse_texture.is_some() {
+        Vec3::ONE
+    } else {
+        defaults.diffuse
+    };
+    let diffuse = check("Kd", m.diffuse, untinted);
     let specular = check("Ks", m.specular, defaults.specular);
     let emission = check("Ke", m.emissive, defaults.emission);
     let shininess = checked(

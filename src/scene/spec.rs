@@ -1,5 +1,6 @@
 //! The TOML scene format (see the module docs of `scene`) and its validation into a [`Scene`].
 
+use super::gltf::{self, CameraChoice, GltfOptions};
 use super::inversion::{Inversion, InversionError, MAX_INVERTED_TRIANGLES};
 use super::{
     builtin, framing_camera, obj, toml_batches, world_bounds, Animation, InputFile, Instance,
@@ -52,6 +53,25 @@ struct SceneSpec {
     light: Vec<LightSpec>,
     environment: Option<EnvironmentSpec>,
     render: Option<RenderSpec>,
+    gltf: Option<GltfSpec>,
+}
+
+/// `[gltf]`: a whole glTF scene (meshes, nodes, camera, lights, animation), which the other
+/// tables beside it override or add to.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GltfSpec {
+    path: String,
+    camera: Option<GltfCamera>,
+    fps: Option<Number>,
+}
+
+/// `[gltf] camera`: a camera or node name, or an index into `cameras[]` (as `--camera`).
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum GltfCamera {
+    Index(u64),
+    Name(String),
 }
 
 /// A batch of a large file's `[[instance]]` tables (`toml_batches`).
@@ -457,6 +477,7 @@ pub(super) fn parse(
     file: &Path,
     base: &Path,
     mut budget: LoadBudget,
+    gltf_flags: &GltfOptions,
 ) -> Result<Scene, SceneError> {
     // A large file's [[instance]] and [[camera.keyframes]] tables are parsed in batches, after the
     // rest (toml_batches).
@@ -507,7 +528,21 @@ pub(super) fn parse(
         inputs: vec![InputFile::new(file, "the scene")],
         budget,
     };
-    let (width, height) = image_size(&cx, spec.image.as_ref())?;
+    let shot = match spec.gltf.take() {
+        Some(g) => Some(gltf_shot(&mut cx, g, base, gltf_flags)?),
+        None if gltf_flags.camera != CameraChoice::First => {
+            return Err(cx.error(
+                "--camera",
+                "picks a camera of a glTF scene; this TOML scene has no [gltf] file",
+            ));
+        }
+        None => None,
+    };
+    let size = match (&spec.image, &shot) {
+        (None, Some(shot)) => (shot.camera.width, shot.camera.height),
+        (image, _) => image_size(&cx, image.as_ref())?,
+    };
+    let (width, height) = size;
     let mut meshes = meshes(&mut cx, &spec.mesh, base)?;
     let (instances, instance_tracks) = match &instance_blocks {
         None => instances(
@@ -524,23 +559,40 @@ pub(super) fn parse(
             instances(&mut cx, specs, &mut meshes)?
         }
     };
-    if instances.is_empty() {
+    if instances.is_empty() && shot.is_none() {
         cx.warn(
             "instance",
             "the scene places no [[instance]]: the image will be empty",
         );
     }
-    let (camera, framed_bounds, camera_track) = match spec.camera {
-        Some(c) => {
+    let has_lights = !spec.light.is_empty() || spec.environment.is_some();
+    let lighting = lighting(&mut cx, spec.light, spec.environment, spec.render)?;
+    let (meshes, instances, instance_tracks) = match &shot {
+        Some(shot) => after_shot(shot, meshes, instances, instance_tracks),
+        None => (meshes, instances, instance_tracks),
+    };
+    let (camera, framed_bounds, camera_track) = match (spec.camera, shot.as_ref()) {
+        (Some(c), _) => {
             let (camera, track) = camera(&mut cx, c, width, height)?;
             (camera, None, track)
         }
-        None => {
+        (None, Some(shot)) if shot.framed_bounds.is_none() => (
+            shot.camera.with_resolution(width, height),
+            None,
+            shot.animation.camera.clone(),
+        ),
+        (None, _) => {
             let bounds = world_bounds(&meshes, &instances);
             (framing_camera(bounds, width, height), Some(bounds), None)
         }
     };
-    let lighting = lighting(&mut cx, spec.light, spec.environment, spec.render)?;
+    let lighting = match shot {
+        Some(shot) if !has_lights => Lighting {
+            samples_per_pixel: lighting.samples_per_pixel,
+            ..shot.lighting
+        },
+        _ => lighting,
+    };
     let mut scene = Scene {
         camera,
         framed_bounds,
@@ -557,6 +609,65 @@ pub(super) fn parse(
     // An animated scene starts at frame 0 (a key-less object keeps its static pose).
     scene.set_frame(0.0);
     Ok(scene)
+}
+
+/// The `[gltf]` file's scene, read with the table's `camera` and `fps` (the command line's
+/// `--camera` and `--fps` taking their place); its warnings and input files become the TOML
+/// scene's.
+fn gltf_shot(
+    cx: &mut Context,
+    spec: GltfSpec,
+    base: &Path,
+    flags: &GltfOptions,
+) -> Result<Scene, SceneError> {
+    let fps = spec.fps.map(|f| cx.positive("gltf.fps", f)).transpose()?;
+    let camera = match spec.camera {
+        None => CameraChoice::First,
+        Some(GltfCamera::Index(i)) => CameraChoice::Named(i.to_string()),
+        Some(GltfCamera::Name(name)) => CameraChoice::Named(name),
+    };
+    let options = GltfOptions { camera, fps }.overridden_by(flags);
+    let path = base.join(&spec.path);
+    if let Some(problem) = super::unreadable_input(&path) {
+        return Err(cx.error(
+            "gltf.path",
+            format!("the glTF file {} {problem}", path.display()),
+        ));
+    }
+    cx.budget.take(
+        &path,
+        "glTF",
+        super::file_len(&path),
+        super::LOAD_BYTES_PER_OBJ_BYTE,
+    )?;
+    let mut shot = gltf::load(&path, &options)?;
+    cx.warnings.append(&mut shot.warnings);
+    cx.inputs.append(&mut shot.inputs);
+    Ok(shot)
+}
+
+/// The `[gltf]` file's meshes and instances, then the TOML's (their mesh and instance indices
+/// moved past the file's), with the file's animated instances' tracks and the TOML's.
+fn after_shot(
+    shot: &Scene,
+    meshes: Vec<Mesh>,
+    instances: Vec<Instance>,
+    tracks: InstanceTracks,
+) -> (Vec<Mesh>, Vec<Instance>, InstanceTracks) {
+    let (mesh_base, instance_base) = (shot.meshes.len(), shot.instances.len());
+    let all_meshes = shot.meshes.iter().cloned().chain(meshes).collect();
+    let moved = instances.into_iter().map(|i| Instance {
+        mesh: i.mesh + mesh_base,
+        ..i
+    });
+    let all_instances = shot.instances.iter().cloned().chain(moved).collect();
+    let moved_tracks = tracks.into_iter().map(|(i, t)| (i + instance_base, t));
+    let all_tracks = shot.animation.instances.iter().cloned();
+    (
+        all_meshes,
+        all_instances,
+        all_tracks.chain(moved_tracks).collect(),
+    )
 }
 
 /// A TOML error located by line and column, with the nearest valid key suggested for an unknown one.
@@ -726,7 +837,7 @@ fn sandwich_angle(cx: &Context, value: Option<Number>) -> Result<f64, SceneError
     Ok(theta)
 }
 
-/// A mesh's `texture`: `"checker"` (built in) or a PNG relative to the scene file, replacing the
+/// A mesh's `texture`: `"checker"` (built in) or a PNG or JPEG relative to the scene file, replacing the
 /// diffuse texture of every material (the colour multiplies it: `color`, else white), on the
 /// mesh's own UVs, else on a planar projection from above (`u` along x, `v` along −z over the
 /// mesh's bounds), repeated `texture_repeat` times.
@@ -758,10 +869,10 @@ fn texture_mesh(
             &path,
             format!("the texture of mesh '{}'", mesh.name),
         ));
-        Texture::load_png(&path).map_err(|e| {
+        Texture::load(&path).map_err(|e| {
             cx.error(
                 &field("texture"),
-                format!("cannot read the PNG {}: {e}", path.display()),
+                format!("cannot read the texture {}: {e}", path.display()),
             )
         })?
     };

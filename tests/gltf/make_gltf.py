@@ -6,6 +6,11 @@ Python module): `pip install bpy`, then `python3 tests/gltf/make_gltf.py` from t
   keys, LINEAR) over frames 1..24 at 24 fps.
 - single.gltf + single.obj: one bumpy mesh at the identity, and a camera, to compare with the same
   mesh placed by a TOML scene.
+- textured.gltf + texture.png, textured.obj + textured.mtl: a plane facing the camera with a
+  4 × 4 block (64 × 64 pixel) base colour texture (repeating), to compare with the same plane as OBJ + MTL; and
+  textured_jpeg.glb, the same with the image as an embedded JPEG.
+- wrap.glb: two planes whose UVs run from 0 to 2, one texture mirrored (MIRROR: MIRRORED_REPEAT),
+  the other clamped (EXTEND: CLAMP_TO_EDGE).
 """
 import math
 import os
@@ -107,5 +112,97 @@ def single():
     )
 
 
+# The 4 × 4 texels, top row first: distinct colours, so that any flip or transpose shows.
+TEXELS = [
+    [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (1.0, 1.0, 0.0)],
+    [(0.0, 1.0, 1.0), (1.0, 0.0, 1.0), (1.0, 1.0, 1.0), (0.5, 0.5, 0.5)],
+    [(0.25, 0.0, 0.0), (0.0, 0.25, 0.0), (0.0, 0.0, 0.25), (0.25, 0.25, 0.0)],
+    [(0.0, 0.25, 0.25), (0.25, 0.0, 0.25), (0.75, 0.75, 0.75), (0.1, 0.1, 0.1)],
+]
+
+
+# Each texel a block of BLOCK × BLOCK pixels (JPEG's 16 × 16 colour blocks, so that the JPEG
+# copy keeps the colours).
+BLOCK = 16
+
+
+def texture_image():
+    size = 4 * BLOCK
+    image = bpy.data.images.new("texture", width=size, height=size)
+    pixels = []
+    for row in reversed(TEXELS):  # Blender's pixels start at the bottom row.
+        line = []
+        for r, g, b in row:
+            line += [r, g, b, 1.0] * BLOCK
+        pixels += line * BLOCK
+    image.pixels = pixels
+    image.filepath_raw = os.path.join(HERE, "texture.png")
+    image.file_format = "PNG"
+    image.save()
+    return image
+
+
+def textured_material(name, image, extension):
+    m = bpy.data.materials.new(name)
+    m.use_nodes = True
+    nodes = m.node_tree.nodes
+    node = nodes.new("ShaderNodeTexImage")
+    node.image = image
+    node.extension = extension
+    bsdf = nodes["Principled BSDF"]
+    m.node_tree.links.new(node.outputs["Color"], bsdf.inputs["Base Color"])
+    bsdf.inputs["Specular IOR Level"].default_value = 0.0  # no MTL highlight (glTF has none)
+    return m
+
+
+def plane(name, location, material, uv_scale):
+    bpy.ops.mesh.primitive_plane_add(size=2.0, location=location, rotation=(math.radians(90.0), 0.0, 0.0))
+    obj = bpy.context.active_object
+    obj.name = name
+    obj.data.materials.append(material)
+    for loop in obj.data.uv_layers.active.data:
+        loop.uv = (loop.uv[0] * uv_scale, loop.uv[1] * uv_scale)
+    return obj
+
+
+def textured():
+    scene = reset()
+    image = texture_image()
+    board = plane("Board", (0.0, 0.0, 0.0), textured_material("Texels", image, "REPEAT"), 1.0)
+    camera(scene, (0.0, -4.0, 0.0), (90.0, 0.0, 0.0))
+    export("textured", "GLTF_SEPARATE")
+    bpy.ops.export_scene.gltf(
+        filepath=os.path.join(HERE, "textured_jpeg.glb"),
+        export_format="GLB",
+        export_cameras=True,
+        export_image_format="JPEG",
+        export_jpeg_quality=95,
+    )
+    bpy.ops.object.select_all(action="DESELECT")
+    board.select_set(True)
+    bpy.ops.wm.obj_export(
+        filepath=os.path.join(HERE, "textured.obj"),
+        export_selected_objects=True,
+        export_materials=True,
+        export_uv=True,
+        export_normals=False,
+        path_mode="STRIP",
+        forward_axis="NEGATIVE_Z",
+        up_axis="Y",
+        export_triangulated_mesh=True,
+    )
+
+
+def wrap():
+    scene = reset()
+    image = texture_image()
+    plane("Mirrored", (-1.1, 0.0, 0.0), textured_material("Mirror", image, "MIRROR"), 2.0)
+    plane("Clamped", (1.1, 0.0, 0.0), textured_material("Clamp", image, "EXTEND"), 2.0)
+    camera(scene, (0.0, -6.0, 0.0), (90.0, 0.0, 0.0))
+    export("wrap", "GLB")
+
+
 hierarchy()
 single()
+textured()
+wrap()
