@@ -400,7 +400,7 @@ fn bad_gltf_files_are_clear_errors_naming_the_gltf_path() {
     let out = quatrace(d, &["render", "t.gltf", "--camera", "Nope", "-o", "x.exr"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
-        stderr.contains("--camera Nope") && stderr.contains("0 (unnamed)"),
+        stderr.contains("camera Nope") && stderr.contains("0 (unnamed)"),
         "{stderr}"
     );
 }
@@ -824,7 +824,7 @@ fn a_toml_gltf_table_takes_the_file_and_the_tables_beside_it_override_it() {
         d,
         &["render", "shot.toml", "--camera", "Nope", "-o", "x.exr"],
     );
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--camera Nope"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("camera Nope"));
     fs::write(
         d.join("plain.toml"),
         "[[mesh]]\nname = \"m\"\nbuiltin = \"cube\"\n",

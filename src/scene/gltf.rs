@@ -1329,7 +1329,7 @@ fn choose_camera(
                 return Err(error(
                     file,
                     "cameras",
-                    format!("--camera {wanted}: no camera node of the default scene is named or numbered so (cameras: {})", names()),
+                    format!("camera {wanted}: no camera node of the default scene is named or numbered so (cameras: {})", names()),
                 ));
             }
             found

@@ -640,7 +640,8 @@ fn gltf_shot(
         super::file_len(&path),
         super::LOAD_BYTES_PER_OBJ_BYTE,
     )?;
-    let mut shot = gltf::load(&path, &options)?;
+    // The file's own errors name it and their glTF path, after the TOML's field.
+    let mut shot = gltf::load(&path, &options).map_err(|e| cx.error("gltf.path", e.to_string()))?;
     cx.warnings.append(&mut shot.warnings);
     cx.inputs.append(&mut shot.inputs);
     Ok(shot)
