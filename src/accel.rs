@@ -56,6 +56,16 @@ impl std::fmt::Display for BvhQuality {
 }
 
 impl BvhQuality {
+    /// The quality `render` builds without `--bvh`: `high` where colour traces many rays per
+    /// pixel (lights, mirrors, samples), else `fast` (its build time would dominate).
+    pub fn default_for(scene: &Scene) -> BvhQuality {
+        if scene.lighting.traces_single_rays() {
+            BvhQuality::High
+        } else {
+            BvhQuality::Fast
+        }
+    }
+
     /// The build settings of this quality.
     pub fn settings(self) -> BuildSettings {
         match self {

@@ -4,7 +4,7 @@
 
 use crate::accel::{Accel, BvhQuality};
 use crate::depth_check::{
-    compare, write_diff_exr, write_heatmap, Comparison, DEFAULT_COVERAGE_TOL, DEFAULT_REL_TOL,
+    compare, write_diff_exr, write_heatmap, CheckReport, DEFAULT_COVERAGE_TOL, DEFAULT_REL_TOL,
 };
 use crate::farm::ImageIdentity;
 use crate::film::{Channel, ChannelSet, Compression, ExrOptions, Film, Layout, Tile};
@@ -187,11 +187,7 @@ struct SceneArgs {
 
 /// The BVH quality to build for `scene`: the user's, else [`SceneArgs::bvh`]'s default.
 fn bvh_quality(input: &SceneArgs, scene: &Scene) -> BvhQuality {
-    input.bvh.unwrap_or(if scene.lighting.traces_single_rays() {
-        BvhQuality::High
-    } else {
-        BvhQuality::Fast
-    })
+    input.bvh.unwrap_or_else(|| BvhQuality::default_for(scene))
 }
 
 #[derive(Debug, clap::Args)]
@@ -974,15 +970,6 @@ fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
 }
 
 /// The JSON of `depth-check --json`: the comparison, the tolerances and the verdict.
-#[derive(serde::Serialize)]
-struct CheckReport<'a> {
-    #[serde(flatten)]
-    comparison: &'a Comparison,
-    rel_tol: f64,
-    coverage_tol: f64,
-    pass: bool,
-}
-
 /// `depth-check`: both paths on the same scene, compared pixel by pixel.
 fn run_check(args: &CheckArgs) -> Result<()> {
     let outputs = named_outputs([

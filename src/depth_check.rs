@@ -33,6 +33,16 @@ pub struct Comparison {
     pub worst_pixel: Option<[u32; 2]>,
 }
 
+/// What `depth-check --json` writes: the comparison, the tolerances and the verdict.
+#[derive(Debug, serde::Serialize)]
+pub struct CheckReport<'a> {
+    #[serde(flatten)]
+    pub comparison: &'a Comparison,
+    pub rel_tol: f64,
+    pub coverage_tol: f64,
+    pub pass: bool,
+}
+
 /// Relative depth error of two depths (0 when both are 0).
 fn relative_error(a: f64, b: f64) -> f64 {
     let scale = a.abs().max(b.abs());

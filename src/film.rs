@@ -12,6 +12,7 @@ use glam::{DMat4, DVec4};
 use std::fs;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Mutex, MutexGuard};
 
 /// A rendered image, row-major from the top: linear colour, coverage, planar depth and the
@@ -347,12 +348,29 @@ impl Film {
         progress: &indicatif::ProgressBar,
         render_tile: impl Fn(Tile, &mut TileWriter) + Sync,
     ) -> Self {
+        let never = AtomicBool::new(false);
+        Self::from_tiles_until(window, channels, progress, &never, render_tile)
+            .expect("a film that is never stopped is finished")
+    }
+
+    /// [`Film::from_tiles`], stopping once `stop` is set: the tiles begun finish and no other
+    /// begins, and the unfinished film is `None`.
+    pub fn from_tiles_until(
+        window: Tile,
+        channels: ChannelSet,
+        progress: &indicatif::ProgressBar,
+        stop: &AtomicBool,
+        render_tile: impl Fn(Tile, &mut TileWriter) + Sync,
+    ) -> Option<Self> {
         use rayon::prelude::*;
         let tiles = tiles(window);
         progress.set_length(tiles.len() as u64);
         let mut film = Self::zeroed(window, channels);
         let planes = Planes::of(&mut film);
         tiles.par_iter().for_each(|&tile| {
+            if stop.load(Ordering::Relaxed) {
+                return;
+            }
             render_tile(
                 tile,
                 &mut TileWriter {
@@ -362,7 +380,7 @@ impl Film {
             );
             progress.inc(1);
         });
-        film
+        (!stop.load(Ordering::Relaxed)).then_some(film)
     }
 
     /// A film of the given size with every channel, from its pixels in row-major order.
@@ -396,7 +414,7 @@ impl Film {
 
     /// Moves a computed channel out of the film as EXR samples: `Z` and `distance` with misses
     /// set to `miss_value`, colour, coverage and normals as halves if `half`.
-    fn take(&mut self, channel: Channel, miss_value: f32, half: bool) -> FlatSamples {
+    pub fn take(&mut self, channel: Channel, miss_value: f32, half: bool) -> FlatSamples {
         use std::mem::take;
         let floats = match channel {
             Channel::InstanceId => return FlatSamples::U32(take(&mut self.instance_id)),

@@ -12,6 +12,7 @@ use crate::scene::Scene;
 use indicatif::ProgressBar;
 use rayon::prelude::*;
 use std::cmp::Ordering;
+use std::sync::atomic::AtomicBool;
 
 /// A vertex on the image: raster position (pixels, y down) and `1/m`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -347,12 +348,25 @@ pub fn rasterize_window(
     channels: ChannelSet,
     window: Tile,
 ) -> Film {
+    let never = AtomicBool::new(false);
+    rasterize_window_until(scene, progress, channels, window, &never)
+        .expect("a rasterization that is never stopped finishes")
+}
+
+/// [`rasterize_window`], stopping once `stop` is set ([`Film::from_tiles_until`]): `None` then.
+pub fn rasterize_window_until(
+    scene: &Scene,
+    progress: &ProgressBar,
+    channels: ChannelSet,
+    window: Tile,
+    stop: &AtomicBool,
+) -> Option<Film> {
     let camera = &scene.camera;
     let pieces = setup(scene);
     let bins = bin(&pieces, camera.width, camera.height);
     let tiles_across = camera.width.div_ceil(TILE) as usize;
     let shader = Shader::new(scene, channels);
-    Film::from_tiles(window, channels, progress, |tile, writer| {
+    Film::from_tiles_until(window, channels, progress, stop, |tile, writer| {
         let bin = &bins[(tile.y0 / TILE) as usize * tiles_across + (tile.x0 / TILE) as usize];
         crate::cpu::dispatch(|| rasterize_tile(&shader, camera, &pieces, bin, tile, writer));
     })

@@ -7,6 +7,7 @@ use crate::lighting::Tracer;
 use crate::scene::{Mesh, Scene};
 use glam::{DMat3, DVec3, Vec2, Vec3};
 use indicatif::ProgressBar;
+use std::sync::atomic::AtomicBool;
 
 /// Renders the scene's camera view into a film of `channels`, tracing each tile's primary rays as
 /// coherent packets (whose hits equal single-ray traversal's); what no channel needs (shading,
@@ -27,11 +28,25 @@ pub fn render_window(
     channels: ChannelSet,
     window: Tile,
 ) -> Film {
+    let never = AtomicBool::new(false);
+    render_window_until(scene, accel, progress, channels, window, &never)
+        .expect("a render that is never stopped finishes")
+}
+
+/// [`render_window`], stopping once `stop` is set ([`Film::from_tiles_until`]): `None` then.
+pub fn render_window_until(
+    scene: &Scene,
+    accel: &Accel,
+    progress: &ProgressBar,
+    channels: ChannelSet,
+    window: Tile,
+    stop: &AtomicBool,
+) -> Option<Film> {
     let camera = &scene.camera;
     let shader = Shader::new(scene, channels);
     let tracer = (channels.has_color() && scene.lighting.traces_single_rays())
         .then(|| Tracer::new(scene, accel, &shader));
-    Film::from_tiles(window, channels, progress, |tile, writer| {
+    Film::from_tiles_until(window, channels, progress, stop, |tile, writer| {
         accel.trace_primary(camera, tile, |hits| {
             if tracer.is_none() && !hits.any() {
                 writer.fill(hits.tile(), &Sample::MISS);

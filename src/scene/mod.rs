@@ -42,7 +42,10 @@ pub use material::{Material, Surface, Texture};
 use std::f64::consts::FRAC_PI_2;
 use std::path::{Path, PathBuf};
 
-pub use spec::{check_image_size, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_SAMPLES_PER_PIXEL};
+pub use spec::{
+    camera_from_parts, check_image_size, CameraParts, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE,
+    MAX_SAMPLES_PER_PIXEL,
+};
 
 /// Coordinates (after instancing) are limited to this magnitude so that the `f32` traversal and the
 /// products in the watertight test stay finite.
@@ -431,6 +434,46 @@ impl Scene {
             Some(bounds) => framing_camera(bounds, width, height),
             None => self.camera.with_resolution(width, height),
         };
+    }
+
+    /// This scene seen through the camera of `parts` (checked as a TOML `[camera]`; errors name
+    /// `source`), at the same size: a still camera, whatever key frames the old one had. What
+    /// `parts` leaves out (no `rotation` nor `look_at`, no `fov_y_deg`, no `theta_deg`) keeps
+    /// this camera's value to the bit. Returns the camera's warnings too.
+    pub fn with_camera(
+        &self,
+        source: &Path,
+        parts: &CameraParts,
+    ) -> Result<(Scene, Vec<String>), SceneError> {
+        let current = &self.camera;
+        let (width, height) = (current.width, current.height);
+        let keeps_rotation = parts.rotation.is_none() && parts.look_at.is_none();
+        let checked = CameraParts {
+            rotation: match parts.rotation {
+                None if keeps_rotation => Some(current.orientation.to_xyzw()),
+                given => given,
+            },
+            ..parts.clone()
+        };
+        let (given, warnings) = camera_from_parts(source, &checked, width, height)?;
+        let kept = |is_kept: bool, old: f64, new: f64| if is_kept { old } else { new };
+        let camera = Camera::new(
+            given.position,
+            if keeps_rotation {
+                current.orientation
+            } else {
+                given.orientation
+            },
+            kept(parts.fov_y_deg.is_none(), current.fov_y, given.fov_y),
+            kept(parts.theta_deg.is_none(), current.theta, given.theta),
+            width,
+            height,
+        );
+        let mut scene = self.clone();
+        scene.camera = camera;
+        scene.framed_bounds = None;
+        scene.animation.camera = None;
+        Ok((scene, warnings))
     }
 
     /// Poses the camera and the instances that have key frames as they are at `frame`

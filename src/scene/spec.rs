@@ -795,6 +795,49 @@ fn camera(
     Ok((camera, track))
 }
 
+/// A camera's numbers as a program gives them (the Python package's `Scene.with_camera`), each
+/// `None` left out as in a TOML `[camera]`, which they are checked as.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CameraParts {
+    pub position: [f64; 3],
+    /// `[x, y, z, w]`; or `look_at` (with `up`).
+    pub rotation: Option<[f64; 4]>,
+    pub look_at: Option<[f64; 3]>,
+    pub up: Option<[f64; 3]>,
+    pub fov_y_deg: Option<f64>,
+    pub theta_deg: Option<f64>,
+}
+
+/// The camera of `parts` at `width × height`, checked as a TOML `[camera]` is (errors name
+/// `source` and the `camera.*` field), with its warnings (a renormalised rotation).
+pub fn camera_from_parts(
+    source: &Path,
+    parts: &CameraParts,
+    width: u32,
+    height: u32,
+) -> Result<(Camera, Vec<String>), SceneError> {
+    let numbers = |v: [f64; 3]| v.map(Number::Float);
+    let spec = CameraSpec {
+        position: numbers(parts.position),
+        rotation: parts.rotation.map(|r| r.map(Number::Float)),
+        look_at: parts.look_at.map(numbers),
+        up: parts.up.map(numbers),
+        axis: None,
+        angle_deg: None,
+        fov_y_deg: parts.fov_y_deg.map(Number::Float),
+        theta_deg: parts.theta_deg.map(Number::Float),
+        keyframes: None,
+    };
+    let mut cx = Context {
+        file: source,
+        warnings: Vec::new(),
+        inputs: Vec::new(),
+        budget: LoadBudget::unlimited(),
+    };
+    let (camera, _) = camera(&mut cx, spec, width, height)?;
+    Ok((camera, cx.warnings))
+}
+
 /// The largest light power (colour × intensity, per component) accepted: a `f32` pixel holds up
 /// to 3.4e38, and shading multiplies the power by colours (up to 1e15) and divides it by squared
 /// distances.
