@@ -19,7 +19,7 @@ use quatrace::scene::{check_image_size, CameraParts, LoadBudget, MAX_SAMPLES_PER
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
 pyo3::create_exception!(
@@ -187,6 +187,9 @@ fn film_arrays<'py>(py: Python<'py>, mut film: Film) -> PyResult<Bound<'py, PyDi
 #[pyclass(name = "Scene", module = "quatrace", frozen)]
 struct PyScene {
     scene: Arc<quatrace::scene::Scene>,
+    /// The BVH of each quality, built by the first `render` that needs it and shared with the
+    /// scenes `with_camera` makes (a camera does not change it).
+    accels: Arc<[OnceLock<Accel>; 2]>,
 }
 
 /// Which of the two paths makes an image.
@@ -197,6 +200,13 @@ enum Method {
 }
 
 impl PyScene {
+    fn new(scene: quatrace::scene::Scene) -> Self {
+        Self {
+            scene: Arc::new(scene),
+            accels: Arc::new([OnceLock::new(), OnceLock::new()]),
+        }
+    }
+
     /// The scene as the command line would make its image: at `frame`, with `spp`, without the
     /// lights when no colour is computed (they change nothing else); and a memory check as the
     /// command line's.
@@ -245,14 +255,24 @@ impl PyScene {
             rasterize: method == Method::Rasterize,
         };
         let scene = self.posed(frame, spp, channels, paths)?;
+        // The cached BVH is of the instances as loaded: a frame that moves them needs its own.
+        let moved = frame.is_some() && !scene.animation.instances.is_empty();
         let scene = scene.as_ref();
         let window = Tile::full(scene.camera.width, scene.camera.height);
         let progress = indicatif::ProgressBar::hidden();
         interruptible(py, threads, |stop| match method {
             Method::RayTrace => {
-                let accel = Accel::build(scene, BvhQuality::default_for(scene).settings());
+                let quality = BvhQuality::default_for(scene);
+                let build = || Accel::build(scene, quality.settings());
+                let own;
+                let accel = if moved {
+                    own = build();
+                    &own
+                } else {
+                    self.accels[quality as usize].get_or_init(build)
+                };
                 quatrace::render::render_window_until(
-                    scene, &accel, &progress, channels, window, stop,
+                    scene, accel, &progress, channels, window, stop,
                 )
             }
             Method::Rasterize => {
@@ -291,9 +311,7 @@ impl PyScene {
         let loaded = py.detach(|| quatrace::scene::Scene::load_with(&path, budget, &options));
         let scene = loaded.map_err(|e| scene_error(py, e))?;
         warn_all(py, &scene.warnings)?;
-        Ok(Self {
-            scene: Arc::new(scene),
-        })
+        Ok(Self::new(scene))
     }
 
     /// A scene from TOML text; its mesh and texture paths are relative to `base_dir`.
@@ -304,9 +322,7 @@ impl PyScene {
         let parsed = py.detach(|| quatrace::scene::Scene::from_toml(text, file, &base_dir));
         let scene = parsed.map_err(|e| scene_error(py, e))?;
         warn_all(py, &scene.warnings)?;
-        Ok(Self {
-            scene: Arc::new(scene),
-        })
+        Ok(Self::new(scene))
     }
 
     /// The eye `E`, `(x, y, z)`.
@@ -397,6 +413,7 @@ impl PyScene {
         warn_all(py, &warnings)?;
         Ok(Self {
             scene: Arc::new(scene),
+            accels: Arc::clone(&self.accels),
         })
     }
 

@@ -712,9 +712,8 @@ fn base_color_textures(
         };
         let texture = &root.textures[info.index.value()];
         let image = texture.source.value();
-        if !images.contains_key(&image) {
-            let decoded = decode_image(path, root, image, buffers, base, inputs)?;
-            images.insert(image, decoded);
+        if let std::collections::hash_map::Entry::Vacant(entry) = images.entry(image) {
+            entry.insert(decode_image(path, root, image, buffers, base, inputs)?);
         }
         let [u, v] = match &texture.sampler {
             Some(sampler) => sampler_wrap(path, root, sampler.value())?,
