@@ -418,9 +418,9 @@ impl PyScene {
     }
 
     /// Ray traces the scene (`quatrace render`): a dict of numpy arrays, one per channel (default:
-    /// all but `distance`, as `--channels`), each of shape (H, W) (float32; `id.*` uint32; `N` (H, W, 3)), equal bit for
-    /// bit to the channels of the EXR `render` writes with the same options. Releases the GIL;
-    /// Ctrl-C stops it within a tile and raises `KeyboardInterrupt`.
+    /// all but `distance`, as `--channels`), each of shape (H, W) (float32; `id.*` uint32; `N`
+    /// (H, W, 3)), equal bit for bit to the channels of the EXR `render` writes with the same
+    /// options. Releases the GIL; Ctrl-C stops it within a tile and raises `KeyboardInterrupt`.
     #[pyo3(signature = (channels=None, spp=None, frame=None, threads=None))]
     fn render<'py>(
         &self,
