@@ -8,11 +8,11 @@ use crate::depth_check::{
 };
 use crate::farm::ImageIdentity;
 use crate::film::{Channel, ChannelSet, Compression, ExrOptions, Film, Layout, Tile};
-use crate::lighting::Lighting;
 use crate::memory;
 use crate::outputs::{check_output_location, check_outputs, OutputFile};
 use crate::raster::{rasterize, rasterize_window};
 use crate::render::{render, render_window};
+use crate::scene::Lighting;
 use crate::scene::{LoadBudget, Scene, MAX_IMAGE_SIDE, MAX_SAMPLES_PER_PIXEL};
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};

@@ -164,16 +164,7 @@ fn hash_content(hasher: &mut blake3::Hasher, scene: &Scene) {
     }
 }
 
-/// The lines of the `quatrace.camera` header that tell which image a file is (part) of and which
-/// pixels it holds.
-pub fn part_lines(image_hash: &str, window: Tile) -> String {
-    format!(
-        "image_hash = \"{image_hash}\"\nwindow = [{}, {}, {}, {}]\n",
-        window.x0, window.y0, window.x1, window.y1
-    )
-}
-
-/// The image hash and window recorded by [`part_lines`] in a `quatrace.camera` text.
+/// The image hash and window recorded by [`crate::film::part_lines`] in a `quatrace.camera` text.
 pub fn parse_part_lines(text: &str) -> Option<(String, Tile)> {
     let value = |key: &str| {
         text.lines()
@@ -204,6 +195,7 @@ pub fn with_window(text: &str, window: Tile) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::film::part_lines;
 
     #[test]
     fn bands_cover_the_image_and_differ_by_at_most_a_row() {

@@ -661,13 +661,22 @@ pub fn camera_attributes(
         miss_values(options.miss_value),
         options.miss_value,
         options.layout,
-        crate::farm::part_lines(image_hash, window),
+        part_lines(image_hash, window),
     );
     attributes.other.insert(
         Text::from("quatrace.camera"),
         AttributeValue::Text(Text::from(toml.as_str())),
     );
     attributes
+}
+
+/// The lines of the `quatrace.camera` header that tell which image a file is (part) of and which
+/// pixels it holds.
+pub fn part_lines(image_hash: &str, window: Tile) -> String {
+    format!(
+        "image_hash = \"{image_hash}\"\nwindow = [{}, {}, {}, {}]\n",
+        window.x0, window.y0, window.x1, window.y1
+    )
 }
 
 /// Writes 8-bit RGB pixels as PNG, atomically.

@@ -1,13 +1,14 @@
 //! quatrace: an offline ray tracer whose cameras and instances are oriented by quaternions and whose
 //! perspective is Ron Goldman's quaternion sandwich (docs/math.md: every formula, its theorem and its test).
 //!
-//! Layout: [`quat`] (mass-points and sandwiches) → [`camera`] (rays and projection) →
-//! [`scene`] (TOML/OBJ loading) → [`transform`] (instances) → [`accel`] (two-level obvhs BVH) →
-//! [`render`] (tiles, shading, depth) with
-//! [`lighting`] (lights, shadows, mirrors, pixel samples) → [`film`] (EXR/PNG output) → [`farm`]
-//! (windows, merge, Slurm) → [`cli`] (the command line, which
-//! checks the [`memory`] budget and, with [`outputs`], that no output replaces an input, before the
-//! work starts).
+//! Layout, each module depending only on those before it (docs/architecture.md): [`quat`]
+//! (mass-points and sandwiches) → [`camera`] (rays and projection) → [`transform`] (instances) →
+//! [`scene`] (TOML, OBJ/MTL and glTF loading; meshes, materials, lights, key frames) → [`outputs`]
+//! (no output replaces an input) → [`film`] (tiles, EXR/PNG output) → [`accel`] (two-level obvhs
+//! BVH, with [`cpu`] choosing its kernel) → [`render`] (the ray tracer: primary rays, headlight
+//! shading, the lit integrator) → [`raster`] (the forward sandwich) → [`depth_check`] (the two
+//! compared) → [`farm`] (windows, merge, Slurm), [`memory`] (the budget checked before work) and
+//! [`bench`] → [`cli`] (the command line).
 
 // `!(x > 0.0)` rather than `x <= 0.0` is deliberate throughout: NaN must fail the test.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -20,7 +21,6 @@ pub mod cpu;
 pub mod depth_check;
 pub mod farm;
 pub mod film;
-pub mod lighting;
 pub mod memory;
 pub mod outputs;
 pub mod quat;

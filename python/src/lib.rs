@@ -12,9 +12,9 @@ use quatrace::film::{camera_attributes, world_to_camera, world_to_ndc};
 use quatrace::film::{
     write_exr_channels, Channel, ChannelSet, Compression, ExrOptions, Film, Tile,
 };
-use quatrace::lighting::Lighting;
 use quatrace::memory;
 use quatrace::scene::gltf::{CameraChoice, GltfOptions};
+use quatrace::scene::Lighting;
 use quatrace::scene::{check_image_size, CameraParts, LoadBudget, MAX_SAMPLES_PER_PIXEL};
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};

@@ -8,8 +8,8 @@ use super::{
     framing_camera, world_bounds, Animation, InputFile, Instance, Key, Material, Mesh, Scene,
     SceneError, Track, MAX_COORDINATE,
 };
+use super::{Light, Lighting};
 use crate::camera::Camera;
-use crate::lighting::{Light, Lighting};
 use crate::quat::Quaternion;
 use crate::transform::InstanceTransform;
 use glam::{DMat3, DQuat, DVec3, Vec2, Vec3};

@@ -7,8 +7,8 @@ use super::{
     InstanceTracks, Key, LoadBudget, Material, Mesh, Scene, SceneError, Texture, Track,
     MAX_COORDINATE,
 };
+use super::{Environment, Light, Lighting};
 use crate::camera::{look_at_orientation, Camera, LookAtError};
-use crate::lighting::{Environment, Light, Lighting};
 use crate::quat::Quaternion;
 use crate::transform::InstanceTransform;
 use glam::{DVec3, Vec3};
