@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::fs;
 use std::path::Path;
 
-/// Every channel, by its plain name, and its name in the blender and nuke layouts (as the README
+/// Every channel, by its plain name, and its name in the blender and nuke layouts (as docs/exr.md
 /// documents them).
 const NAMES: [(&str, &str, &str); 11] = [
     ("R", "ViewLayer.Combined.R", "R"),
