@@ -87,7 +87,7 @@ impl BvhQuality {
 /// How the binary PLOC tree becomes the 8-wide BVH.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Collapse {
-    /// [`collapse::collapse`]: open the largest child until eight (linear time).
+    /// `collapse::collapse`: open the largest child until eight (linear time).
     LargestChild,
     /// obvhs's `bvh2_to_cwbvh`: the surface-area-optimal collapse (a dynamic programme; children
     /// ordered for single-ray traversal).
@@ -98,7 +98,9 @@ pub enum Collapse {
 /// used) and the collapse.
 #[derive(Clone, Copy, Debug)]
 pub struct BuildSettings {
+    /// obvhs's PLOC build parameters.
     pub params: BvhBuildParams,
+    /// How the binary BVH is collapsed to 8-wide nodes.
     pub collapse: Collapse,
 }
 
@@ -162,7 +164,9 @@ fn cull_bounds(best: Option<Hit>) -> (f32, f32) {
 /// ray parameter of a hit on it.
 #[derive(Clone, Copy, Debug)]
 pub struct WorldRay {
+    /// The ray's origin `E`.
     pub origin: DVec3,
+    /// The ray's (unnormalised) direction `D`: a hit is at `E + t·D`.
     pub direction: DVec3,
     /// Hits with a smaller ray parameter are ignored (the node test clips at the same value).
     pub near: f32,

@@ -150,21 +150,35 @@ pub fn scene(name: &str, width: u32, height: u32) -> Option<Scene> {
 /// What `bench` measured for one scene.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Measurement {
+    /// The scene's name (`--scene`).
     pub scene: String,
+    /// The BVH quality built.
     pub bvh: BvhQuality,
     /// The channels each frame computed (`--channels`).
     pub channels: String,
+    /// Triangles placed by all instances.
     pub triangles: usize,
+    /// Triangles in the meshes, each counted once however many instances place it.
     pub unique_triangles: usize,
+    /// Instances in the scene.
     pub instances: usize,
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
+    /// Time to load or generate the scene, in ms.
     pub load_ms: f64,
+    /// Median BVH build time, in ms.
     pub build_ms: f64,
+    /// Triangles built per second, in millions.
     pub build_mtris_per_s: f64,
+    /// Median ray-tracing time of a frame, in ms.
     pub trace_ms: f64,
+    /// Primary rays traced per second, in millions.
     pub mrays_per_s: f64,
+    /// Median rasterization time of a frame, in ms.
     pub raster_ms: f64,
+    /// Triangles rasterized per second, in millions.
     pub raster_mtris_per_s: f64,
     /// BVH nodes, primitive indices and triangle data per unique triangle.
     pub bytes_per_triangle: f64,

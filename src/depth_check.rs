@@ -14,7 +14,9 @@ pub const DEFAULT_COVERAGE_TOL: f64 = 1e-4;
 /// What the comparison found.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Comparison {
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
     /// Pixels both paths cover.
     pub both: usize,
@@ -24,10 +26,13 @@ pub struct Comparison {
     pub raster_only: usize,
     /// `(ray_only + raster_only) / (width · height)`.
     pub mismatch_fraction: f64,
+    /// `|Z_ray − Z_raster|`, largest over pixels both cover.
     pub max_abs_error: f64,
+    /// `|Z_ray − Z_raster|`, mean over pixels both cover.
     pub mean_abs_error: f64,
     /// `|Z_ray − Z_raster| / max(|Z_ray|, |Z_raster|)`, over pixels both cover.
     pub max_rel_error: f64,
+    /// The relative error's mean over pixels both cover.
     pub mean_rel_error: f64,
     /// `[i, j]` of the largest relative error, if any pixel is covered by both.
     pub worst_pixel: Option<[u32; 2]>,
@@ -37,9 +42,13 @@ pub struct Comparison {
 #[derive(Debug, serde::Serialize)]
 pub struct CheckReport<'a> {
     #[serde(flatten)]
+    /// The figures.
     pub comparison: &'a Comparison,
+    /// The bound on the relative depth error (`--rel-tol`).
     pub rel_tol: f64,
+    /// The bound on the fraction of one-path-only pixels (`--coverage-tol`).
     pub coverage_tol: f64,
+    /// Whether both bounds hold.
     pub pass: bool,
 }
 

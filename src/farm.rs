@@ -29,7 +29,9 @@ pub fn parse_crop(text: &str) -> Result<Tile, String> {
 /// `--tile K/N`: the `K`-th (from 0, top first) of `N` near-equal horizontal bands.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Band {
+    /// Which band, from 0 at the top.
     pub index: u32,
+    /// How many bands the image is cut into.
     pub count: u32,
 }
 

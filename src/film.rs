@@ -22,14 +22,18 @@ use std::sync::{Mutex, MutexGuard};
 pub struct Film {
     /// The film's own size: that of [`Film::window`].
     pub width: u32,
+    /// The film's own height: that of [`Film::window`].
     pub height: u32,
     /// Where the film lies in the camera's image (all of it, unless `--crop` or `--tile` chose
     /// part): OpenEXR's data window, whose display window is the camera's image.
     pub window: Tile,
     /// The channels computed.
     pub channels: ChannelSet,
+    /// Red, linear, premultiplied by coverage.
     pub r: Vec<f32>,
+    /// Green, linear, premultiplied by coverage.
     pub g: Vec<f32>,
+    /// Blue, linear, premultiplied by coverage.
     pub b: Vec<f32>,
     /// Coverage: 1 where a surface was hit, 0 where the ray missed.
     pub a: Vec<f32>,
@@ -52,12 +56,19 @@ pub const NO_ID: u32 = u32::MAX;
 /// One pixel's values.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sample {
+    /// Linear `R G B`.
     pub rgb: [f32; 3],
+    /// Coverage: 1 hit, 0 missed.
     pub alpha: f32,
+    /// Planar view depth `Z`; `+inf` where missed.
     pub depth: f32,
+    /// World-space unit normal; 0 where missed.
     pub normal: [f32; 3],
+    /// The hit instance's index; [`NO_ID`] where missed.
     pub instance: u32,
+    /// The hit triangle's index in its mesh; [`NO_ID`] where missed.
     pub primitive: u32,
+    /// Euclidean distance from the eye; `+inf` where missed.
     pub distance: f32,
 }
 
@@ -80,9 +91,13 @@ pub const TILE: u32 = 32;
 /// A rectangle of pixels `[x0, x1) × [y0, y1)`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Tile {
+    /// First column.
     pub x0: u32,
+    /// First row.
     pub y0: u32,
+    /// One past the last column.
     pub x1: u32,
+    /// One past the last row.
     pub y1: u32,
 }
 
@@ -111,11 +126,13 @@ impl Tile {
     }
 
     #[inline(always)]
+    /// Columns in the tile.
     pub fn width(self) -> u32 {
         self.x1 - self.x0
     }
 
     #[inline(always)]
+    /// Rows in the tile.
     pub fn height(self) -> u32 {
         self.y1 - self.y0
     }
@@ -739,7 +756,7 @@ pub fn discard_unfinished_outputs() -> MutexGuard<'static, Vec<PathBuf>> {
 /// renames it to `path`; on failure the temporary file is removed and `path` is left as it was.
 /// The temporary file is registered for [`discard_unfinished_outputs`] until it is renamed or
 /// removed. A `path` that is a character device (`/dev/null`) or a FIFO is not renamed onto
-/// (that would replace the device with a regular file): see [`write_to_stream`].
+/// (that would replace the device with a regular file): see `write_to_stream`.
 pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     if fs::metadata(path).is_ok_and(|m| crate::outputs::is_stream(&m.file_type())) {
         return write_to_stream(path, write);

@@ -8,10 +8,11 @@
 //! BVH, with [`cpu`] choosing its kernel) → [`render`] (the ray tracer: primary rays, headlight
 //! shading, the lit integrator) → [`raster`] (the forward sandwich) → [`depth_check`] (the two
 //! compared) → [`farm`] (windows, merge, Slurm), [`memory`] (the budget checked before work) and
-//! [`bench`] → [`cli`] (the command line).
+//! [`bench`](mod@bench) → [`cli`] (the command line).
 
 // `!(x > 0.0)` rather than `x <= 0.0` is deliberate throughout: NaN must fail the test.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
+#![warn(missing_docs)]
 
 pub mod accel;
 pub mod bench;

@@ -21,17 +21,21 @@ const RASTER_BYTES_PER_TRIANGLE: u64 = 208;
 /// Which image paths a command runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Paths {
+    /// The ray tracer will run (its BVH is counted).
     pub ray_trace: bool,
+    /// The rasterizer will run (its screen triangles are counted).
     pub rasterize: bool,
 }
 
 /// The estimate, part by part, in bytes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Estimate {
+    /// What needs the memory, and how many bytes.
     pub parts: Vec<(&'static str, u64)>,
 }
 
 impl Estimate {
+    /// All the parts' bytes.
     pub fn total(&self) -> u64 {
         self.parts.iter().map(|(_, bytes)| bytes).sum()
     }

@@ -10,11 +10,14 @@ use std::path::{Component, Path, PathBuf};
 /// A file the run will write, and the flag that named it (`-o`, `--png`, `-o (frame 7)` …).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct OutputFile {
+    /// Where it is written.
     pub path: PathBuf,
+    /// The flag that named it (`-o`, `--png`, …), for messages.
     pub flag: String,
 }
 
 impl OutputFile {
+    /// The output `path`, named by `flag`.
     pub fn new(path: &Path, flag: impl Into<String>) -> Self {
         Self {
             path: path.to_path_buf(),

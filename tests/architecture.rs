@@ -24,7 +24,12 @@ fn module_graph() -> BTreeMap<String, BTreeSet<String>> {
     let mut graph: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     for file in files {
         let relative = file.strip_prefix(&src).unwrap();
-        let first = relative.components().next().unwrap().as_os_str().to_string_lossy();
+        let first = relative
+            .components()
+            .next()
+            .unwrap()
+            .as_os_str()
+            .to_string_lossy();
         let module = first.trim_end_matches(".rs").to_string();
         if module == "lib" || module == "main" {
             continue;
@@ -69,7 +74,10 @@ fn cycle_through(graph: &BTreeMap<String, BTreeSet<String>>, start: &str) -> Opt
 fn no_module_depends_on_itself_through_others() {
     let graph = module_graph();
     assert!(graph.len() >= 15, "{graph:?}");
-    assert!(graph["render"].contains("accel"), "the graph is read: {graph:?}");
+    assert!(
+        graph["render"].contains("accel"),
+        "the graph is read: {graph:?}"
+    );
     let cycles: Vec<String> = (graph.keys())
         .filter_map(|m| cycle_through(&graph, m))
         .map(|c| c.join(" -> "))

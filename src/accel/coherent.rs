@@ -554,7 +554,7 @@ thread_local! {
 
 impl Accel {
     /// Calls `each` with the closest hits of the camera's primary rays through the centres of the
-    /// pixels of `tile`, one [`PacketHits`] per packet of up to `PACKET × PACKET` rays traced
+    /// pixels of `tile`, one `PacketHits` per packet of up to `PACKET × PACKET` rays traced
     /// together, compiled for the CPU ([`crate::cpu::dispatch`]). Each hit equals
     /// [`Accel::intersect`] on its ray.
     pub fn trace_primary(&self, camera: &Camera, tile: Tile, mut each: impl FnMut(PacketHits)) {

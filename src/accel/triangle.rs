@@ -11,7 +11,7 @@ const MIN_DIRECTION: f32 = 1e-20;
 /// A ray prepared for one space: obvhs's box-test form plus Woop's shear, as dot-product rows.
 #[derive(Clone, Copy, Debug)]
 pub struct PreparedRay {
-    /// The `f32` ray for box tests, from an origin moved along the ray by [`PreparedRay::offset`]
+    /// The `f32` ray for box tests, from an origin moved along the ray by `PreparedRay::offset`
     /// (its `tmin` and `tmax` are parameters from there: see [`PreparedRay::relative_t`]).
     pub ray: Ray,
     /// The ray parameter of the `f32` ray's origin, so that `f32` differences of vertices and

@@ -8,11 +8,14 @@ use std::path::{Path, PathBuf};
 
 /// A part as read: its file, its EXR, and what its header says it is.
 pub struct Part {
+    /// The part's file.
     pub path: PathBuf,
     image: Image<Layer<AnyChannels<FlatSamples>>>,
     /// The `quatrace.camera` text of its header.
     camera_text: String,
+    /// The header's `image_hash`: parts of one image share it.
     pub image_hash: String,
+    /// The pixels the part holds (its data window).
     pub window: Tile,
     /// The full image's size (the display window).
     pub display: (u32, u32),

@@ -12,6 +12,7 @@ pub struct FarmJob {
     pub binary: PathBuf,
     /// The scene, as an absolute path.
     pub scene: PathBuf,
+    /// The first and last frame, inclusive (`--frames A..B`).
     pub frames: (i64, i64),
     /// Bands per frame (`render --tile K/N`).
     pub tiles: u32,
@@ -19,16 +20,23 @@ pub struct FarmJob {
     pub output: PathBuf,
     /// Further `render` options, passed to every task.
     pub render_options: Vec<String>,
+    /// `--max-running`: at most this many array tasks at once.
     pub max_running: Option<u32>,
+    /// `--partition`.
     pub partition: Option<String>,
+    /// `--time`, a task's time limit.
     pub time: Option<String>,
+    /// `--cpus-per-task`.
     pub cpus_per_task: Option<u32>,
+    /// `--mem-per-cpu`, in MB.
     pub mem_per_cpu: Option<u32>,
 }
 
 /// The two scripts written.
 pub struct Scripts {
+    /// The array job that renders the parts.
     pub render: PathBuf,
+    /// The job that merges each frame's parts once they are done.
     pub merge: PathBuf,
 }
 

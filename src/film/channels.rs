@@ -6,17 +6,25 @@ use std::fmt;
 /// One channel of the film.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Channel {
+    /// Red.
     R,
+    /// Green.
     G,
+    /// Blue.
     B,
     /// Coverage: 1 where the pixel-centre ray hit a surface.
     A,
     /// Planar view depth `t/sinθ`.
     Z,
+    /// The world normal's x (`N.X`).
     NormalX,
+    /// The world normal's y (`N.Y`).
     NormalY,
+    /// The world normal's z (`N.Z`).
     NormalZ,
+    /// The hit instance's index (`id.instance`).
     InstanceId,
+    /// The hit triangle's index in its mesh (`id.primitive`).
     PrimitiveId,
     /// Euclidean distance from the eye.
     Distance,
@@ -99,6 +107,7 @@ const GROUPS: [(&str, &[Channel]); 2] = [
 ];
 
 impl ChannelSet {
+    /// No channel.
     pub const EMPTY: ChannelSet = ChannelSet(0);
 
     /// What a render writes unless told otherwise: every channel but `distance`.
@@ -107,6 +116,7 @@ impl ChannelSet {
     /// Every channel.
     pub const ALL: ChannelSet = ChannelSet((1 << 11) - 1);
 
+    /// The set of `channels`.
     pub const fn of(channels: &[Channel]) -> Self {
         let mut bits = 0;
         let mut k = 0;
@@ -117,14 +127,17 @@ impl ChannelSet {
         ChannelSet(bits)
     }
 
+    /// Whether `channel` is in the set.
     pub fn contains(self, channel: Channel) -> bool {
         self.0 & channel.bit() != 0
     }
 
+    /// Every channel of either set.
     pub fn union(self, other: ChannelSet) -> ChannelSet {
         ChannelSet(self.0 | other.0)
     }
 
+    /// Whether the set has no channel.
     pub fn is_empty(self) -> bool {
         self.0 == 0
     }
@@ -278,10 +291,13 @@ impl Compression {
 /// How an EXR is written: which channels under which names, what a miss holds, how it is stored.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ExrOptions {
+    /// The channels written (`--channels`).
     pub channels: ChannelSet,
+    /// Their names (`--layout`).
     pub layout: Layout,
     /// What `Z` and `distance` hold where the ray missed (`+inf` by default; `A` still tells).
     pub miss_value: f32,
+    /// The lossless compression (`--compression`).
     pub compression: Compression,
     /// Colour, coverage and normals as 16-bit floats.
     pub half: bool,

@@ -17,6 +17,7 @@ pub struct Shader<'a> {
 }
 
 impl<'a> Shader<'a> {
+    /// A shader of `channels` for `scene` (each instance's normal matrix computed once).
     pub fn new(scene: &'a Scene, channels: ChannelSet) -> Self {
         let normal_matrices = scene
             .instances

@@ -69,6 +69,7 @@ pub struct Tracer<'a> {
 }
 
 impl<'a> Tracer<'a> {
+    /// The integrator of `scene`, tracing through `accel`, shading with `shader`.
     pub fn new(scene: &'a Scene, accel: &'a Accel, shader: &'a Shader<'a>) -> Self {
         let see_through = scene
             .meshes

@@ -7,7 +7,9 @@ use glam::DVec3;
 /// One key: at `frame`, the camera's position or an instance's translation, and the rotation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Key {
+    /// The key's frame number.
     pub frame: f64,
+    /// The position (camera) or translation (instance) at the key.
     pub position: DVec3,
     /// A unit quaternion.
     pub rotation: Quaternion,
@@ -64,7 +66,9 @@ impl Track {
 /// A scene's tracks: the camera's, and those of the instances that move (by instance index).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Animation {
+    /// The camera's track, if it moves.
     pub camera: Option<Track>,
+    /// The moving instances' tracks.
     pub instances: InstanceTracks,
 }
 
@@ -72,6 +76,7 @@ pub struct Animation {
 pub type InstanceTracks = Vec<(usize, Track)>;
 
 impl Animation {
+    /// Whether nothing moves.
     pub fn is_empty(&self) -> bool {
         self.camera.is_none() && self.instances.is_empty()
     }

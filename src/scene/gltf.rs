@@ -25,6 +25,7 @@ const DEFAULT_WIDTH: u32 = 640;
 /// How a glTF file is read: which camera, and how many frames a second of its animation holds.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct GltfOptions {
+    /// Which camera to look through (`--camera`).
     pub camera: CameraChoice,
     /// `--fps`: frame `F` is the animation at `F / fps` seconds ([`DEFAULT_FPS`] if not given).
     pub fps: Option<f64>,

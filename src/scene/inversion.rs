@@ -11,8 +11,11 @@ use std::collections::HashMap;
 /// Inversion in the sphere of centre `center` and radius `radius`, to within `tolerance`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Inversion {
+    /// The centre `Q`.
     pub center: DVec3,
+    /// The radius `r`.
     pub radius: f64,
+    /// How far an edge's image may stray from the mapped curve, in the mesh's units.
     pub tolerance: f64,
 }
 
@@ -23,7 +26,10 @@ pub const MAX_INVERTED_TRIANGLES: usize = 1 << 24;
 #[derive(Debug, PartialEq)]
 pub enum InversionError {
     /// Triangle `index` passes through the centre (its image would reach infinity).
-    ThroughCenter { triangle: usize },
+    ThroughCenter {
+        /// The triangle's index in its mesh.
+        triangle: usize,
+    },
     /// The tolerance asks for more triangles than allowed ([`MAX_INVERTED_TRIANGLES`]).
     TooFine,
 }

@@ -8,14 +8,27 @@ use glam::{DVec3, Vec3};
 pub enum Light {
     /// Parallel light travelling along the unit `direction`; a surface facing it receives
     /// `radiance · cos`.
-    Directional { direction: DVec3, radiance: Vec3 },
+    Directional {
+        /// Where the light travels (unit length).
+        direction: DVec3,
+        /// What a surface facing it receives.
+        radiance: Vec3,
+    },
     /// A point of `intensity`, received as `intensity · cos / r²`.
-    Point { position: DVec3, intensity: Vec3 },
+    Point {
+        /// Where the light is.
+        position: DVec3,
+        /// Its intensity (colour × strength).
+        intensity: Vec3,
+    },
     /// A sphere of `radius` about `position` of total `intensity` (as a point light's), sampled
     /// at a point of its surface per pixel sample: its shadows are soft.
     Sphere {
+        /// The sphere's centre.
         position: DVec3,
+        /// The sphere's radius.
         radius: f64,
+        /// Its total intensity, as a point light's.
         intensity: Vec3,
     },
 }
@@ -24,7 +37,9 @@ pub enum Light {
 /// straight up, blended linearly in the direction's height.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Environment {
+    /// The light straight up.
     pub top: Vec3,
+    /// The light straight down.
     pub bottom: Vec3,
 }
 
@@ -39,7 +54,9 @@ impl Environment {
 /// A scene's lighting (`[[light]]`, `[environment]`) and its pixel samples (`[render] spp`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Lighting {
+    /// The scene's lights.
     pub lights: Vec<Light>,
+    /// The light from every direction that hits nothing, if any.
     pub environment: Option<Environment>,
     /// Camera rays per pixel for the colour channels (the depth, normal and ids always come from
     /// the pixel-centre ray).

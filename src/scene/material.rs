@@ -67,6 +67,7 @@ pub struct Surface {
     pub corner_uvs: Vec<[Vec2; 3]>,
     /// Per-triangle index into `materials`.
     pub triangle_materials: Vec<u32>,
+    /// The materials `triangle_materials` indexes.
     pub materials: Vec<Material>,
 }
 

@@ -78,6 +78,7 @@ pub struct LoadBudget {
 }
 
 impl LoadBudget {
+    /// A budget of `limit` bytes.
     pub fn new(limit: u64) -> Self {
         Self { limit, used: 0 }
     }
@@ -282,12 +283,15 @@ pub struct Instance {
 /// A loaded, validated scene.
 #[derive(Clone, Debug)]
 pub struct Scene {
+    /// The camera, posed at the current frame.
     pub camera: Camera,
     /// The world bounds the camera was framed on, when it was placed by [`framing_camera`] (no
     /// `[camera]` in the file); kept so that a new resolution frames again without a pass over
     /// every vertex.
     pub framed_bounds: Option<(DVec3, DVec3)>,
+    /// The meshes, each built into one BLAS.
     pub meshes: Vec<Mesh>,
+    /// The instances placing the meshes, in the scene's order (`id.instance`).
     pub instances: Vec<Instance>,
     /// Key-frame tracks of the camera and instances; [`Scene::set_frame`] poses them.
     pub animation: Animation,
@@ -302,6 +306,7 @@ pub struct Scene {
 /// A file a scene was read from, and what it is to the scene.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct InputFile {
+    /// The file.
     pub path: PathBuf,
     /// What the file is, for messages: `the scene`, `the OBJ of mesh 'teapot'` …
     pub role: String,

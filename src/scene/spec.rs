@@ -799,12 +799,17 @@ fn camera(
 /// `None` left out as in a TOML `[camera]`, which they are checked as.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct CameraParts {
+    /// The eye.
     pub position: [f64; 3],
     /// `[x, y, z, w]`; or `look_at` (with `up`).
     pub rotation: Option<[f64; 4]>,
+    /// A point to look at, in place of `rotation`.
     pub look_at: Option<[f64; 3]>,
+    /// The up direction with `look_at` (default +Y).
     pub up: Option<[f64; 3]>,
+    /// The vertical field of view, in degrees.
     pub fov_y_deg: Option<f64>,
+    /// The sandwich angle θ, in degrees.
     pub theta_deg: Option<f64>,
 }
 
