@@ -1,6 +1,8 @@
 //! The farm commands: `merge` and `farm slurm`.
 
-use super::{frame_range, usage, Cli, Command, OutputArgs};
+use super::args::frame_range;
+use super::image::OutputArgs;
+use super::{usage, Cli, Command};
 use crate::farm::merge::{check_parts, write_merged, Part};
 use crate::farm::slurm::{check_sbatch, submit, FarmJob};
 use crate::outputs::{check_outputs, OutputFile};
