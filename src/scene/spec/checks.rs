@@ -1,255 +1,23 @@
-//! The TOML scene format (see the module docs of `scene`) and its validation into a [`Scene`].
+//! What a TOML scene must be: every value checked (ranges, unit quaternions, paths, budgets) into
+//! the scene's parts, each error naming its field (`instance[3].rotation`).
 
-use super::gltf::{self, CameraChoice, GltfOptions};
-use super::inversion::{Inversion, InversionError, MAX_INVERTED_TRIANGLES};
-use super::{
-    builtin, framing_camera, obj, toml_batches, world_bounds, Animation, InputFile, Instance,
-    InstanceTracks, Key, LoadBudget, Material, Mesh, Scene, SceneError, Texture, Track,
-    MAX_COORDINATE,
+use super::super::inversion::{Inversion, InversionError, MAX_INVERTED_TRIANGLES};
+use super::super::{
+    builtin, obj, InputFile, Instance, InstanceTracks, Key, LoadBudget, Material, Mesh, SceneError,
+    Texture, Track, MAX_COORDINATE,
 };
-use super::{Environment, Light, Lighting};
+use super::super::{Environment, Light, Lighting};
+use super::syntax::*;
+use super::{MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_SAMPLES_PER_PIXEL};
 use crate::camera::{look_at_orientation, Camera, LookAtError};
 use crate::quat::Quaternion;
 use crate::transform::InstanceTransform;
 use glam::{DVec3, Vec3};
-use serde::Deserialize;
 use std::collections::HashMap;
 use std::path::Path;
 
-/// Largest accepted image side, in pixels.
-pub const MAX_IMAGE_SIDE: u32 = 32_768;
-/// Largest accepted image area, in pixels (256 Mpixel, ~5 GiB of f32 R, G, B, A, Z).
-pub const MAX_IMAGE_PIXELS: u64 = 1 << 28;
-
-/// A number written as a TOML integer or float.
-#[derive(Clone, Copy, Debug, Deserialize)]
-#[serde(untagged)]
-enum Number {
-    Float(f64),
-    Integer(i64),
-}
-
-impl From<Number> for f64 {
-    fn from(n: Number) -> f64 {
-        match n {
-            Number::Float(f) => f,
-            Number::Integer(i) => i as f64,
-        }
-    }
-}
-
-type Vec3Spec = [Number; 3];
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SceneSpec {
-    camera: Option<CameraSpec>,
-    image: Option<ImageSpec>,
-    #[serde(default)]
-    mesh: Vec<MeshSpec>,
-    #[serde(default)]
-    instance: Vec<InstanceSpec>,
-    #[serde(default)]
-    light: Vec<LightSpec>,
-    environment: Option<EnvironmentSpec>,
-    render: Option<RenderSpec>,
-    gltf: Option<GltfSpec>,
-}
-
-/// `[gltf]`: a whole glTF scene (meshes, nodes, camera, lights, animation), which the other
-/// tables beside it override or add to.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct GltfSpec {
-    path: String,
-    camera: Option<GltfCamera>,
-    fps: Option<Number>,
-}
-
-/// `[gltf] camera`: a camera or node name, or an index into `cameras[]` (as `--camera`).
-#[derive(Deserialize)]
-#[serde(untagged)]
-enum GltfCamera {
-    Index(u64),
-    Name(String),
-}
-
-/// A batch of a large file's `[[instance]]` tables (`toml_batches`).
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct InstanceBatch {
-    instance: Vec<InstanceSpec>,
-}
-
-/// A batch of a large file's `[[camera.keyframes]]` tables (`toml_batches`).
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CameraKeyBatch {
-    camera: CameraKeys,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CameraKeys {
-    keyframes: Vec<CameraKeySpec>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct LightSpec {
-    #[serde(rename = "type")]
-    kind: String,
-    direction: Option<Vec3Spec>,
-    position: Option<Vec3Spec>,
-    radius: Option<Number>,
-    color: Option<Vec3Spec>,
-    intensity: Option<Number>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct EnvironmentSpec {
-    color: Option<Vec3Spec>,
-    top: Option<Vec3Spec>,
-    bottom: Option<Vec3Spec>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RenderSpec {
-    spp: u32,
-}
-
-/// The most samples per pixel a scene or `--spp` may ask for.
-pub const MAX_SAMPLES_PER_PIXEL: u32 = 4096;
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CameraSpec {
-    position: Vec3Spec,
-    rotation: Option<[Number; 4]>,
-    look_at: Option<Vec3Spec>,
-    up: Option<Vec3Spec>,
-    axis: Option<Vec3Spec>,
-    angle_deg: Option<Number>,
-    fov_y_deg: Option<Number>,
-    theta_deg: Option<Number>,
-    keyframes: Option<Vec<CameraKeySpec>>,
-}
-
-/// A camera key: a field left out keeps the camera's static value.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CameraKeySpec {
-    frame: Number,
-    position: Option<Vec3Spec>,
-    rotation: Option<[Number; 4]>,
-}
-
-/// An instance key: a field left out keeps the instance's static value.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct InstanceKeySpec {
-    frame: Number,
-    translation: Option<Vec3Spec>,
-    rotation: Option<[Number; 4]>,
-}
-
-/// A key of either kind, as `Context::track` reads it.
-struct KeySpec {
-    frame: Number,
-    position: Option<Vec3Spec>,
-    rotation: Option<[Number; 4]>,
-}
-
-impl From<CameraKeySpec> for KeySpec {
-    fn from(k: CameraKeySpec) -> Self {
-        Self {
-            frame: k.frame,
-            position: k.position,
-            rotation: k.rotation,
-        }
-    }
-}
-
-impl From<InstanceKeySpec> for KeySpec {
-    fn from(k: InstanceKeySpec) -> Self {
-        Self {
-            frame: k.frame,
-            position: k.translation,
-            rotation: k.rotation,
-        }
-    }
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ImageSpec {
-    width: u32,
-    height: u32,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct MeshSpec {
-    name: String,
-    path: Option<String>,
-    builtin: Option<String>,
-    segments: Option<u32>,
-    bumpy: Option<bool>,
-    minor_radius: Option<Number>,
-    color: Option<Vec3Spec>,
-    texture: Option<String>,
-    texture_repeat: Option<Number>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct InstanceSpec {
-    mesh: String,
-    translation: Option<Vec3Spec>,
-    rotation: Option<[Number; 4]>,
-    look_at: Option<Vec3Spec>,
-    up: Option<Vec3Spec>,
-    axis: Option<Vec3Spec>,
-    angle_deg: Option<Number>,
-    scale: Option<ScaleSpec>,
-    color: Option<Vec3Spec>,
-    reflectance: Option<Number>,
-    mirror: Option<Vec3Spec>,
-    inversion: Option<InversionSpec>,
-    keyframes: Option<Vec<InstanceKeySpec>>,
-}
-
-/// `inversion = { center = [x, y, z], radius = r, tolerance = ε }`: the mesh inverted in a sphere
-/// in its own space, before the instance's transform.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct InversionSpec {
-    center: Vec3Spec,
-    radius: Number,
-    tolerance: Number,
-}
-
-#[derive(Deserialize)]
-#[serde(untagged)]
-enum ScaleSpec {
-    Uniform(Number),
-    PerAxis(Vec3Spec),
-}
-
-/// The orientation forms shared by the camera and instances: exactly one of `rotation`,
-/// `look_at` (+ optional `up`), or `axis` + `angle_deg`; none means identity.
-struct OrientationSpec {
-    rotation: Option<[Number; 4]>,
-    look_at: Option<Vec3Spec>,
-    up: Option<Vec3Spec>,
-    axis: Option<Vec3Spec>,
-    angle_deg: Option<Number>,
-}
-
 /// A number for a message: in scientific notation when plain digits would run long.
-fn readable(x: f64) -> String {
+pub(super) fn readable(x: f64) -> String {
     if x != 0.0 && !(1e-4..1e6).contains(&x.abs()) {
         format!("{x:e}")
     } else {
@@ -258,27 +26,27 @@ fn readable(x: f64) -> String {
 }
 
 /// Validation context: the file problems are reported against, and the warnings collected.
-struct Context<'a> {
-    file: &'a Path,
-    warnings: Vec<String>,
+pub(super) struct Context<'a> {
+    pub(super) file: &'a Path,
+    pub(super) warnings: Vec<String>,
     /// The files read so far (the scene first).
-    inputs: Vec<InputFile>,
+    pub(super) inputs: Vec<InputFile>,
     /// What loading the OBJs may still take.
-    budget: LoadBudget,
+    pub(super) budget: LoadBudget,
 }
 
 impl Context<'_> {
-    fn error(&self, field: &str, message: impl Into<String>) -> SceneError {
+    pub(super) fn error(&self, field: &str, message: impl Into<String>) -> SceneError {
         SceneError::new(self.file, field, message)
     }
 
-    fn warn(&mut self, field: &str, message: impl std::fmt::Display) {
+    pub(super) fn warn(&mut self, field: &str, message: impl std::fmt::Display) {
         self.warnings
             .push(format!("{}: {field}: {message}", self.file.display()));
     }
 
     /// A finite number greater than 0.
-    fn positive(&self, field: &str, value: Number) -> Result<f64, SceneError> {
+    pub(super) fn positive(&self, field: &str, value: Number) -> Result<f64, SceneError> {
         let v = self.finite(field, value)?;
         if !(v > 0.0) {
             return Err(self.error(field, format!("must be greater than 0, got {v}")));
@@ -286,7 +54,7 @@ impl Context<'_> {
         Ok(v)
     }
 
-    fn finite(&self, field: &str, value: Number) -> Result<f64, SceneError> {
+    pub(super) fn finite(&self, field: &str, value: Number) -> Result<f64, SceneError> {
         let v = f64::from(value);
         if !v.is_finite() {
             return Err(self.error(field, format!("must be a finite number, got {v}")));
@@ -294,7 +62,7 @@ impl Context<'_> {
         Ok(v)
     }
 
-    fn vector(&self, field: &str, value: Vec3Spec) -> Result<DVec3, SceneError> {
+    pub(super) fn vector(&self, field: &str, value: Vec3Spec) -> Result<DVec3, SceneError> {
         let [x, y, z] = value.map(f64::from);
         let v = DVec3::new(x, y, z);
         if !v.is_finite() {
@@ -314,7 +82,7 @@ impl Context<'_> {
         Ok(v)
     }
 
-    fn angle_in_open_range(
+    pub(super) fn angle_in_open_range(
         &self,
         field: &str,
         value: Option<Number>,
@@ -330,7 +98,11 @@ impl Context<'_> {
         Ok(deg.to_radians())
     }
 
-    fn color(&self, field: &str, value: Option<Vec3Spec>) -> Result<Option<Vec3>, SceneError> {
+    pub(super) fn color(
+        &self,
+        field: &str,
+        value: Option<Vec3Spec>,
+    ) -> Result<Option<Vec3>, SceneError> {
         let Some(value) = value else { return Ok(None) };
         let c = self.vector(field, value)?;
         if c.min_element() < 0.0 {
@@ -341,7 +113,7 @@ impl Context<'_> {
 
     /// A quaternion from `[x, y, z, w]`: non-finite, zero or denormal is an error; non-unit is
     /// renormalised with a warning.
-    fn unit_quaternion(
+    pub(super) fn unit_quaternion(
         &mut self,
         field: &str,
         xyzw: [Number; 4],
@@ -370,7 +142,7 @@ impl Context<'_> {
     /// The key frames under `prefix.keyframes` (`position_name` being `position` or
     /// `translation`), fields left out taking the static pose: at least one key, finite frames in
     /// strictly increasing order, positions and rotations validated like the static ones.
-    fn track<K: Into<KeySpec>>(
+    pub(super) fn track<K: Into<KeySpec>>(
         &mut self,
         prefix: &str,
         position_name: &str,
@@ -411,7 +183,7 @@ impl Context<'_> {
         })
     }
 
-    fn orientation(
+    pub(super) fn orientation(
         &mut self,
         prefix: &str,
         spec: OrientationSpec,
@@ -471,276 +243,10 @@ impl Context<'_> {
     }
 }
 
-/// Parses and validates a TOML scene; mesh paths are relative to `base`.
-pub(super) fn parse(
-    text: &str,
-    file: &Path,
-    base: &Path,
-    mut budget: LoadBudget,
-    gltf_flags: &GltfOptions,
-) -> Result<Scene, SceneError> {
-    // A large file's [[instance]] and [[camera.keyframes]] tables are parsed in batches, after the
-    // rest (toml_batches).
-    let large = text.len() > toml_batches::SPLIT_ABOVE_BYTES;
-    let split = |name| {
-        large
-            .then(|| toml_batches::tables(text, name))
-            .flatten()
-            .filter(|blocks| !blocks.is_empty())
-    };
-    let [instance_blocks, key_blocks] = toml_batches::BATCHED.map(split);
-    let per_byte = if instance_blocks.is_some() || key_blocks.is_some() {
-        super::LOAD_BYTES_PER_BATCHED_TOML_BYTE
-    } else {
-        super::LOAD_BYTES_PER_TOML_BYTE
-    };
-    budget.take(file, "TOML scene", text.len() as u64, per_byte)?;
-    let mut spec: SceneSpec = if instance_blocks.is_none() && key_blocks.is_none() {
-        toml::from_str(text).map_err(|e| toml_error(file, text, &e))?
-    } else {
-        let mut blocks: Vec<_> = instance_blocks
-            .iter()
-            .chain(&key_blocks)
-            .flatten()
-            .cloned()
-            .collect();
-        blocks.sort_by_key(|b| b.start);
-        let rest = toml_batches::without(text, &blocks);
-        toml::from_str(&rest).map_err(|e| toml_error(file, &rest, &e))?
-    };
-    if let Some(blocks) = &key_blocks {
-        let Some(camera) = spec.camera.as_mut() else {
-            return Err(SceneError::new(
-                file,
-                "camera",
-                "[[camera.keyframes]] need a [camera] table",
-            ));
-        };
-        let mut keys = Vec::new();
-        for batch in toml_batches::batches(text, blocks, |b: CameraKeyBatch| b.camera.keyframes) {
-            keys.extend(batch.map_err(|e| toml_error_at(file, text, e.offset, &e.error))?);
-        }
-        camera.keyframes = Some(keys);
-    }
-    let mut cx = Context {
-        file,
-        warnings: Vec::new(),
-        inputs: vec![InputFile::new(file, "the scene")],
-        budget,
-    };
-    let shot = match spec.gltf.take() {
-        Some(g) => Some(gltf_shot(&mut cx, g, base, gltf_flags)?),
-        None if gltf_flags.camera != CameraChoice::First => {
-            return Err(cx.error(
-                "--camera",
-                "picks a camera of a glTF scene; this TOML scene has no [gltf] file",
-            ));
-        }
-        None => None,
-    };
-    let size = match (&spec.image, &shot) {
-        (None, Some(shot)) => (shot.camera.width, shot.camera.height),
-        (image, _) => image_size(&cx, image.as_ref())?,
-    };
-    let (width, height) = size;
-    let mut meshes = meshes(&mut cx, &spec.mesh, base)?;
-    let (instances, instance_tracks) = match &instance_blocks {
-        None => instances(
-            &mut cx,
-            std::mem::take(&mut spec.instance).into_iter().map(Ok),
-            &mut meshes,
-        )?,
-        Some(blocks) => {
-            let tables = toml_batches::batches(text, blocks, |b: InstanceBatch| b.instance);
-            let specs = tables.flat_map(|batch| match batch {
-                Ok(specs) => specs.into_iter().map(Ok).collect::<Vec<_>>(),
-                Err(e) => vec![Err(toml_error_at(file, text, e.offset, &e.error))],
-            });
-            instances(&mut cx, specs, &mut meshes)?
-        }
-    };
-    if instances.is_empty() && shot.is_none() {
-        cx.warn(
-            "instance",
-            "the scene places no [[instance]]: the image will be empty",
-        );
-    }
-    let has_lights = !spec.light.is_empty() || spec.environment.is_some();
-    let lighting = lighting(&mut cx, spec.light, spec.environment, spec.render)?;
-    let (meshes, instances, instance_tracks) = match &shot {
-        Some(shot) => after_shot(shot, meshes, instances, instance_tracks),
-        None => (meshes, instances, instance_tracks),
-    };
-    let (camera, framed_bounds, camera_track) = match (spec.camera, shot.as_ref()) {
-        (Some(c), _) => {
-            let (camera, track) = camera(&mut cx, c, width, height)?;
-            (camera, None, track)
-        }
-        (None, Some(shot)) if shot.framed_bounds.is_none() => (
-            shot.camera.with_resolution(width, height),
-            None,
-            shot.animation.camera.clone(),
-        ),
-        (None, _) => {
-            let bounds = world_bounds(&meshes, &instances);
-            (framing_camera(bounds, width, height), Some(bounds), None)
-        }
-    };
-    let lighting = match shot {
-        Some(shot) if !has_lights => Lighting {
-            samples_per_pixel: lighting.samples_per_pixel,
-            ..shot.lighting
-        },
-        _ => lighting,
-    };
-    let mut scene = Scene {
-        camera,
-        framed_bounds,
-        meshes,
-        instances,
-        animation: Animation {
-            camera: camera_track,
-            instances: instance_tracks,
-        },
-        lighting,
-        warnings: cx.warnings,
-        inputs: cx.inputs,
-    };
-    // An animated scene starts at frame 0 (a key-less object keeps its static pose).
-    scene.set_frame(0.0);
-    Ok(scene)
-}
-
-/// The `[gltf]` file's scene, read with the table's `camera` and `fps` (the command line's
-/// `--camera` and `--fps` taking their place); its warnings and input files become the TOML
-/// scene's.
-fn gltf_shot(
-    cx: &mut Context,
-    spec: GltfSpec,
-    base: &Path,
-    flags: &GltfOptions,
-) -> Result<Scene, SceneError> {
-    let fps = spec.fps.map(|f| cx.positive("gltf.fps", f)).transpose()?;
-    let camera = match spec.camera {
-        None => CameraChoice::First,
-        Some(GltfCamera::Index(i)) => CameraChoice::Named(i.to_string()),
-        Some(GltfCamera::Name(name)) => CameraChoice::Named(name),
-    };
-    let options = GltfOptions { camera, fps }.overridden_by(flags);
-    let path = base.join(&spec.path);
-    if let Some(problem) = super::unreadable_input(&path) {
-        return Err(cx.error(
-            "gltf.path",
-            format!("the glTF file {} {problem}", path.display()),
-        ));
-    }
-    cx.budget.take(
-        &path,
-        "glTF",
-        super::file_len(&path),
-        super::LOAD_BYTES_PER_OBJ_BYTE,
-    )?;
-    // The file's own errors name it and their glTF path, after the TOML's field.
-    let mut shot = gltf::load(&path, &options).map_err(|e| cx.error("gltf.path", e.to_string()))?;
-    cx.warnings.append(&mut shot.warnings);
-    cx.inputs.append(&mut shot.inputs);
-    Ok(shot)
-}
-
-/// The `[gltf]` file's meshes and instances, then the TOML's (their mesh and instance indices
-/// moved past the file's), with the file's animated instances' tracks and the TOML's.
-fn after_shot(
-    shot: &Scene,
-    meshes: Vec<Mesh>,
-    instances: Vec<Instance>,
-    tracks: InstanceTracks,
-) -> (Vec<Mesh>, Vec<Instance>, InstanceTracks) {
-    let (mesh_base, instance_base) = (shot.meshes.len(), shot.instances.len());
-    let all_meshes = shot.meshes.iter().cloned().chain(meshes).collect();
-    let moved = instances.into_iter().map(|i| Instance {
-        mesh: i.mesh + mesh_base,
-        ..i
-    });
-    let all_instances = shot.instances.iter().cloned().chain(moved).collect();
-    let moved_tracks = tracks.into_iter().map(|(i, t)| (i + instance_base, t));
-    let all_tracks = shot.animation.instances.iter().cloned();
-    (
-        all_meshes,
-        all_instances,
-        all_tracks.chain(moved_tracks).collect(),
-    )
-}
-
-/// A TOML error located by line and column, with the nearest valid key suggested for an unknown one.
-fn toml_error(file: &Path, text: &str, error: &toml::de::Error) -> SceneError {
-    toml_error_at(file, text, error.span().map(|span| span.start), error)
-}
-
-/// [`toml_error`] for an error found at byte `offset` of `text` (a batch's error, mapped back).
-fn toml_error_at(
-    file: &Path,
-    text: &str,
-    offset: Option<usize>,
-    error: &toml::de::Error,
-) -> SceneError {
-    let location = offset.map_or("TOML".to_string(), |start| {
-        let before = &text[..start.min(text.len())];
-        let line = before.matches('\n').count() + 1;
-        let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
-        format!("line {line}, column {column}")
-    });
-    let message = error.message().trim_end().to_string();
-    let suggestion = unknown_field_suggestion(&message)
-        .map_or(String::new(), |s| format!(" (did you mean `{s}`?)"));
-    SceneError::new(file, location, message + &suggestion)
-}
-
-/// For serde's "unknown field `x`, expected one of `a`, `b`" message: the expected name nearest to
-/// `x` in edit distance among the likely meant ones: those within half their length of it (a typo)
-/// or that contain its letters in order (an abbreviation: `fovy` for `fov_y_deg`).
-fn unknown_field_suggestion(message: &str) -> Option<String> {
-    let rest = message.strip_prefix("unknown field `")?;
-    let (unknown, expected) = rest.split_once('`')?;
-    expected
-        .split('`')
-        .skip(1)
-        .step_by(2)
-        .map(|candidate| (edit_distance(unknown, candidate), candidate))
-        .filter(|&(d, candidate)| {
-            d <= candidate.len().max(unknown.len()) / 2 || abbreviates(unknown, candidate)
-        })
-        .min()
-        .map(|(_, candidate)| candidate.to_string())
-}
-
-/// Whether `short` (of three or more letters) appears in `long` in order, case aside.
-fn abbreviates(short: &str, long: &str) -> bool {
-    let mut letters = long.chars().map(|c| c.to_ascii_lowercase());
-    short.chars().count() >= 3
-        && short
-            .chars()
-            .all(|c| letters.any(|l| l == c.to_ascii_lowercase()))
-}
-
-/// Levenshtein distance between two short keys.
-fn edit_distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut diagonal = row[0];
-        row[0] = i + 1;
-        for (j, &cb) in b.iter().enumerate() {
-            let next = (diagonal + usize::from(ca != cb))
-                .min(row[j] + 1)
-                .min(row[j + 1] + 1);
-            diagonal = row[j + 1];
-            row[j + 1] = next;
-        }
-    }
-    row[b.len()]
-}
-
-fn image_size(cx: &Context, image: Option<&ImageSpec>) -> Result<(u32, u32), SceneError> {
+pub(super) fn image_size(
+    cx: &Context,
+    image: Option<&ImageSpec>,
+) -> Result<(u32, u32), SceneError> {
     let Some(image) = image else {
         return Ok((640, 480));
     };
@@ -770,7 +276,7 @@ pub fn check_image_size(width: u32, height: u32) -> Result<(), (&'static str, St
 }
 
 /// The camera and its key frames, if any.
-fn camera(
+pub(super) fn camera(
     cx: &mut Context,
     c: CameraSpec,
     width: u32,
@@ -846,21 +352,21 @@ pub fn camera_from_parts(
 /// The largest light power (colour × intensity, per component) accepted: a `f32` pixel holds up
 /// to 3.4e38, and shading multiplies the power by colours (up to 1e15) and divides it by squared
 /// distances.
-const MAX_LIGHT_POWER: f64 = 1e30;
+pub(super) const MAX_LIGHT_POWER: f64 = 1e30;
 
 /// θ nearer 0° than this would make masses `d·sinθ` (and the near plane `10⁻⁴·sinθ`) too small for
 /// the `f32` traversal.
-const MIN_THETA_DEG: f64 = 1e-30;
+pub(super) const MIN_THETA_DEG: f64 = 1e-30;
 
 /// θ nearer 180° than this is refused: there the forward sandwich's mass is a difference of terms
 /// of the size of `|P − E|` whose exact value is `|P − E|·sinθ`, so its `f64` rounding
 /// (~10⁻¹⁶·|P − E|) would reach the precision of the `f32` depth once sinθ falls below ~10⁻⁸
 /// (near 0° the same terms are scaled by sin²(θ/2), and the error vanishes with θ).
-const MIN_THETA_FROM_180_DEG: f64 = 1e-6;
+pub(super) const MIN_THETA_FROM_180_DEG: f64 = 1e-6;
 
 /// `camera.theta_deg` (default 90°) in radians: in (0°, 180°), and within the range where every θ
 /// gives the same image and depths.
-fn sandwich_angle(cx: &Context, value: Option<Number>) -> Result<f64, SceneError> {
+pub(super) fn sandwich_angle(cx: &Context, value: Option<Number>) -> Result<f64, SceneError> {
     const FIELD: &str = "camera.theta_deg";
     let theta = cx.angle_in_open_range(FIELD, value, 90.0)?;
     let deg = theta.to_degrees();
@@ -890,7 +396,7 @@ fn sandwich_angle(cx: &Context, value: Option<Number>) -> Result<f64, SceneError
 /// diffuse texture of every material (the colour multiplies it: `color`, else white), on the
 /// mesh's own UVs, else on a planar projection from above (`u` along x, `v` along −z over the
 /// mesh's bounds), repeated `texture_repeat` times.
-fn texture_mesh(
+pub(super) fn texture_mesh(
     cx: &mut Context,
     prefix: &str,
     mesh: &mut Mesh,
@@ -954,7 +460,7 @@ fn texture_mesh(
 }
 
 /// `[[light]]`, `[environment]` and `[render]`.
-fn lighting(
+pub(super) fn lighting(
     cx: &mut Context,
     lights: Vec<LightSpec>,
     environment: Option<EnvironmentSpec>,
@@ -994,7 +500,7 @@ fn lighting(
     })
 }
 
-fn light(cx: &mut Context, i: usize, spec: LightSpec) -> Result<Light, SceneError> {
+pub(super) fn light(cx: &mut Context, i: usize, spec: LightSpec) -> Result<Light, SceneError> {
     let field = |name: &str| format!("light[{i}].{name}");
     let color = cx.color(&field("color"), spec.color)?.unwrap_or(Vec3::ONE);
     let intensity = match spec.intensity {
@@ -1083,7 +589,11 @@ fn light(cx: &mut Context, i: usize, spec: LightSpec) -> Result<Light, SceneErro
     }
 }
 
-fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>, SceneError> {
+pub(super) fn meshes(
+    cx: &mut Context,
+    specs: &[MeshSpec],
+    base: &Path,
+) -> Result<Vec<Mesh>, SceneError> {
     let mut seen: HashMap<&str, usize> = HashMap::new();
     let mut meshes = Vec::with_capacity(specs.len());
     for (i, spec) in specs.iter().enumerate() {
@@ -1106,18 +616,19 @@ fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>
                     ));
                 }
                 let full = base.join(path);
-                if let Some(problem) = super::unreadable_input(&full) {
+                if let Some(problem) = super::super::unreadable_input(&full) {
                     return Err(cx.error(
                         &format!("{prefix}.path"),
                         format!("the OBJ {} {problem}", full.display()),
                     ));
                 }
-                let bytes = super::file_len(&full);
+                let bytes = super::super::file_len(&full);
                 cx.budget
-                    .take(&full, "OBJ", bytes, super::LOAD_BYTES_PER_OBJ_BYTE)?;
+                    .take(&full, "OBJ", bytes, super::super::LOAD_BYTES_PER_OBJ_BYTE)?;
                 let extension = full.extension().map(|e| e.to_ascii_lowercase());
                 let mesh = if extension.is_some_and(|e| e == "gltf" || e == "glb") {
-                    let (mesh, warnings, inputs) = super::gltf::baked_mesh(&full, &spec.name)?;
+                    let (mesh, warnings, inputs) =
+                        super::super::gltf::baked_mesh(&full, &spec.name)?;
                     cx.warnings.extend(warnings);
                     cx.inputs.extend(inputs);
                     mesh
@@ -1158,7 +669,7 @@ fn meshes(cx: &mut Context, specs: &[MeshSpec], base: &Path) -> Result<Vec<Mesh>
     Ok(meshes)
 }
 
-fn builtin_mesh(
+pub(super) fn builtin_mesh(
     cx: &Context,
     prefix: &str,
     spec: &MeshSpec,
@@ -1214,7 +725,7 @@ fn builtin_mesh(
 /// The instances of `specs` (in file order, read lazily: batches of a large file are parsed as they
 /// are reached), validated against the meshes.
 /// An instance with an `inversion` gets its own inverted copy of its mesh, added to `meshes`.
-fn instances(
+pub(super) fn instances(
     cx: &mut Context,
     specs: impl Iterator<Item = Result<InstanceSpec, SceneError>>,
     meshes: &mut Vec<Mesh>,
@@ -1241,15 +752,15 @@ fn instances(
 }
 
 /// The scene's meshes, as instances find them by name (and add inverted copies).
-struct MeshesOf<'a> {
-    index: &'a HashMap<String, usize>,
-    meshes: &'a mut Vec<Mesh>,
-    bounds: &'a mut Vec<(DVec3, DVec3)>,
+pub(super) struct MeshesOf<'a> {
+    pub(super) index: &'a HashMap<String, usize>,
+    pub(super) meshes: &'a mut Vec<Mesh>,
+    pub(super) bounds: &'a mut Vec<(DVec3, DVec3)>,
 }
 
 impl MeshesOf<'_> {
     /// The mesh instance `i` places: the one it names, or that mesh's inverted copy.
-    fn of_instance(
+    pub(super) fn of_instance(
         &mut self,
         cx: &Context,
         i: usize,
@@ -1314,7 +825,7 @@ impl MeshesOf<'_> {
     }
 }
 
-fn instance(
+pub(super) fn instance(
     cx: &mut Context,
     i: usize,
     spec: InstanceSpec,
@@ -1409,34 +920,4 @@ fn instance(
         reflectance: reflectance as f32,
     };
     Ok((placed, track))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn unknown_keys_get_the_nearest_valid_key() {
-        let m = "unknown field `fovy_deg`, expected one of `position`, `rotation`, `fov_y_deg`, `theta_deg`";
-        assert_eq!(unknown_field_suggestion(m).as_deref(), Some("fov_y_deg"));
-        let m = "unknown field `banana`, expected one of `position`, `rotation`";
-        assert_eq!(unknown_field_suggestion(m), None);
-        let camera =
-            "expected one of `position`, `rotation`, `look_at`, `up`, `axis`, `angle_deg`, \
-                      `fov_y_deg`, `theta_deg`";
-        for (typed, meant) in [
-            ("fovy", Some("fov_y_deg")),
-            ("FOV", Some("fov_y_deg")),
-            ("theta", Some("theta_deg")),
-            ("pos", Some("position")),
-            ("lookat", Some("look_at")),
-            ("angel_deg", Some("angle_deg")),
-            ("zz", None),
-            ("quaternion", None),
-        ] {
-            let m = format!("unknown field `{typed}`, {camera}");
-            assert_eq!(unknown_field_suggestion(&m).as_deref(), meant, "{typed}");
-        }
-        assert_eq!(edit_distance("kitten", "sitting"), 3);
-    }
 }
