@@ -94,7 +94,8 @@ class Scene:
         ``inv(world_to_ndc) @ [(i + .5)/W, (j + .5)/H, 1/Z, 1]`` is pixel (i, j)'s hit point."""
 
 def write_exr(path: _Path, channels: dict[str, npt.ArrayLike], camera: Optional[Scene] = None) -> None:
-    """Writes arrays as an OpenEXR file, atomically, with ``camera``'s header if given."""
+    """Writes arrays as an OpenEXR file, atomically, with ``camera``'s header if given (never over
+    one of ``camera``'s scene files)."""
 
 def read_exr(path: _Path) -> dict[str, npt.NDArray[Any]]:
     """Reads an OpenEXR file's first layer (``N.X N.Y N.Z`` together as ``N``)."""

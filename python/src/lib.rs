@@ -561,7 +561,8 @@ fn samples_of(
 
 /// Writes `channels` (name → array of shape (H, W); `N` of shape (H, W, 3) as `N.X N.Y N.Z`) as
 /// an OpenEXR file with the command line's writer: atomically (a temporary file renamed), RLE,
-/// and with `camera`'s header (`worldToCamera`, `worldToNDC`, `quatrace.camera`) if given.
+/// and with `camera`'s header (`worldToCamera`, `worldToNDC`, `quatrace.camera`) if given; never
+/// over one of `camera`'s scene files (a `ValueError`, nothing written).
 #[pyfunction]
 #[pyo3(signature = (path, channels, camera=None))]
 fn write_exr(
@@ -611,6 +612,10 @@ fn write_exr(
                     c.width, c.height
                 )));
             }
+            // As for the CLI's outputs: never over a file the scene was read from.
+            let output = [quatrace::outputs::OutputFile::new(&path, "path")];
+            quatrace::outputs::check_outputs(&output, &scene.scene.inputs)
+                .map_err(PyValueError::new_err)?;
             camera_attributes(c, &ExrOptions::default(), "", window)
         }
         None => exr::prelude::LayerAttributes::default(),

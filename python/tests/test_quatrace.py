@@ -223,6 +223,13 @@ def test_write_exr_round_trips_and_carries_the_camera(tmp_path):
         quatrace.write_exr(path, {"A": np.zeros((2, 3), np.float32), "Z": np.zeros((3, 2), np.float32)})
     with pytest.raises(TypeError):
         quatrace.write_exr(path, {"A": np.zeros((2, 2), np.int8)})
+    # Never over a file the scene was read from.
+    toml = tmp_path / "scene.toml"
+    toml.write_text('[[mesh]]\nname = "c"\nbuiltin = "cube"\n[[instance]]\nmesh = "c"\n[image]\nwidth = 4\nheight = 3\n')
+    scene_file = quatrace.Scene.load(toml)
+    with pytest.raises(ValueError, match="reads"):
+        quatrace.write_exr(toml, scene_file.render(channels=["Z"]), camera=scene_file)
+    assert toml.read_text().startswith("[[mesh]]")
     (tmp_path / "a_file").write_text("")
     with pytest.raises(OSError):
         quatrace.write_exr(tmp_path / "a_file" / "x.exr", arrays)
