@@ -666,28 +666,20 @@ fn read_exr<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>>
     for channel in layer.channel_data.list {
         let name = channel.name.to_string();
         let axis = ["N.X", "N.Y", "N.Z"].iter().position(|n| *n == name);
-        match channel.sample_data {
-            FlatSamples::U32(v) => {
-                dict.set_item(
-                    name,
-                    Array2::from_shape_vec((h, w), v)
-                        .map_err(shape_error)?
-                        .into_pyarray(py),
-                )?;
+        let floats: Vec<f32> = match channel.sample_data {
+            FlatSamples::U32(ids) => {
+                let array = Array2::from_shape_vec((h, w), ids).map_err(shape_error)?;
+                dict.set_item(name, array.into_pyarray(py))?;
+                continue;
             }
-            samples => {
-                let v: Vec<f32> = match samples {
-                    FlatSamples::F32(v) => v,
-                    FlatSamples::F16(v) => v.into_iter().map(f32::from).collect(),
-                    FlatSamples::U32(_) => unreachable!("matched above"),
-                };
-                match axis {
-                    Some(k) => normal[k] = Some(v),
-                    None => {
-                        let array = Array2::from_shape_vec((h, w), v).map_err(shape_error)?;
-                        dict.set_item(name, array.into_pyarray(py))?;
-                    }
-                }
+            FlatSamples::F32(v) => v,
+            FlatSamples::F16(v) => v.into_iter().map(f32::from).collect(),
+        };
+        match axis {
+            Some(k) => normal[k] = Some(floats),
+            None => {
+                let array = Array2::from_shape_vec((h, w), floats).map_err(shape_error)?;
+                dict.set_item(name, array.into_pyarray(py))?;
             }
         }
     }
