@@ -90,9 +90,9 @@ pub(super) struct OutputArgs {
 
     /// Write statistics as JSON: triangles, instances, width, height, build_ms, trace_ms,
     /// mrays_per_s (and load_ms, write_ms, mesh_triangles, covered_pixels, bvh_bytes,
-    /// memory_estimate_mib, peak_rss_mib, kernel: the instruction set the kernels ran with, x86-64-v3 or
-    /// baseline, see QUATRACE_KERNEL in docs/performance.md; bvh, the quality built, for render; raster_ms for
-    /// raster).
+    /// memory_estimate_mib, peak_rss_mib, kernel: the instruction set the kernels ran with,
+    /// x86-64-v3 or baseline, see QUATRACE_KERNEL in docs/performance.md; bvh, the quality built,
+    /// for render; raster_ms for raster).
     #[arg(long, value_name = "FILE.json")]
     pub(super) stats: Option<PathBuf>,
 }
