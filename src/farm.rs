@@ -138,6 +138,9 @@ fn hash_content(hasher: &mut blake3::Hasher, scene: &Scene) {
             hasher.update(&v.to_bits().to_le_bytes());
         }
     };
+    // Each image's texels once (glTF meshes share their file's textures), and for each use its
+    // index in the order first met.
+    let mut images: Vec<*const glam::Vec3> = Vec::new();
     for mesh in &scene.meshes {
         floats(&mut mesh.positions.iter().flat_map(|p| p.to_array()));
         floats(&mut mesh.triangles.iter().flatten().map(|&i| f32::from_bits(i)));
@@ -148,7 +151,16 @@ fn hash_content(hasher: &mut blake3::Hasher, scene: &Scene) {
         floats(&mut uvs.flat_map(|uv| uv.to_array()));
         let textures = mesh.surface.materials.iter();
         for texture in textures.filter_map(|m| m.diffuse_texture.as_deref()) {
-            floats(&mut texture.texels().iter().flat_map(|t| t.to_array()));
+            let texels = texture.texels();
+            let index = match images.iter().position(|&p| p == texels.as_ptr()) {
+                Some(index) => index,
+                None => {
+                    images.push(texels.as_ptr());
+                    floats(&mut texels.iter().flat_map(|t| t.to_array()));
+                    images.len() - 1
+                }
+            };
+            floats(&mut std::iter::once(f32::from_bits(index as u32)));
         }
     }
     for mesh in &scene.meshes {

@@ -95,14 +95,14 @@ fn channel_set(channels: Option<Vec<String>>) -> PyResult<ChannelSet> {
 /// raised as `KeyboardInterrupt` once it has.
 fn interruptible<T: Send>(
     py: Python<'_>,
-    threads: Option<usize>,
+    threads: Option<u16>,
     work: impl FnOnce(&AtomicBool) -> Option<T> + Send,
 ) -> PyResult<T> {
     let pool = match threads {
         Some(0) => return Err(PyValueError::new_err("threads: must be at least 1")),
         Some(n) => Some(
             rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
+                .num_threads(usize::from(n))
                 .build()
                 .map_err(|e| PyRuntimeError::new_err(format!("cannot start {n} threads: {e}")))?,
         ),
@@ -174,12 +174,15 @@ fn film_arrays<'py>(py: Python<'py>, mut film: Film) -> PyResult<Bound<'py, PyDi
         }
     }
     if whole_normal {
-        let [x, y, z] = std::mem::take(&mut film.normal);
-        let planes = [x, y, z];
-        let normal = Array3::from_shape_fn((h, w, 3), |(j, i, k)| planes[k][j * w + i]);
-        dict.set_item("N", normal.into_pyarray(py))?;
+        let [x, y, z] = &film.normal;
+        dict.set_item("N", normal_array([x, y, z], h, w).into_pyarray(py))?;
     }
     Ok(dict)
+}
+
+/// The normal's three planes (each H × W, row-major) as one array of shape (H, W, 3).
+fn normal_array(planes: [&[f32]; 3], h: usize, w: usize) -> Array3<f32> {
+    Array3::from_shape_fn((h, w, 3), |(j, i, k)| planes[k][j * w + i])
 }
 
 /// A scene: loaded from TOML, OBJ or glTF, or moved to another camera. Immutable: `with_camera`
@@ -248,7 +251,7 @@ impl PyScene {
         py: Python<'_>,
         method: Method,
         channels: ChannelSet,
-        (spp, frame, threads): (Option<u32>, Option<f64>, Option<usize>),
+        (spp, frame, threads): (Option<u32>, Option<f64>, Option<u16>),
     ) -> PyResult<Film> {
         let paths = memory::Paths {
             ray_trace: method == Method::RayTrace,
@@ -428,7 +431,7 @@ impl PyScene {
         channels: Option<Vec<String>>,
         spp: Option<u32>,
         frame: Option<f64>,
-        threads: Option<usize>,
+        threads: Option<u16>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let channels = channel_set(channels)?;
         let film = self.film(py, Method::RayTrace, channels, (spp, frame, threads))?;
@@ -442,7 +445,7 @@ impl PyScene {
         py: Python<'py>,
         channels: Option<Vec<String>>,
         frame: Option<f64>,
-        threads: Option<usize>,
+        threads: Option<u16>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let channels = channel_set(channels)?;
         let film = self.film(py, Method::Rasterize, channels, (None, frame, threads))?;
@@ -458,7 +461,7 @@ impl PyScene {
         rel_tol: f64,
         coverage_tol: f64,
         frame: Option<f64>,
-        threads: Option<usize>,
+        threads: Option<u16>,
     ) -> PyResult<Bound<'py, PyAny>> {
         for (name, tol) in [("rel_tol", rel_tol), ("coverage_tol", coverage_tol)] {
             if !(tol >= 0.0 && tol.is_finite()) {
@@ -684,9 +687,7 @@ fn read_exr<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>>
         }
     }
     if let [Some(x), Some(y), Some(z)] = &normal {
-        let planes = [x, y, z];
-        let array = Array3::from_shape_fn((h, w, 3), |(j, i, k)| planes[k][j * w + i]);
-        dict.set_item("N", array.into_pyarray(py))?;
+        dict.set_item("N", normal_array([x, y, z], h, w).into_pyarray(py))?;
     } else {
         for (name, plane) in ["N.X", "N.Y", "N.Z"].iter().zip(normal) {
             if let Some(v) = plane {

@@ -161,6 +161,8 @@ def test_errors_are_python_exceptions_with_their_parts():
         scene.render(spp=0)
     with pytest.raises(ValueError, match="width"):
         scene.with_camera(width=0)
+    with pytest.raises(OverflowError):  # threads, like --threads, fits 16 bits
+        scene.render(channels=["Z"], threads=1 << 20)
 
 
 def test_threads_render_in_parallel_and_give_one_thread_s_arrays():

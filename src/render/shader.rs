@@ -100,13 +100,16 @@ impl<'a> Shader<'a> {
         primitive: u32,
         barycentrics: impl FnOnce() -> Vec2,
     ) -> Vec3 {
-        let color = self.base_color(instance, primitive);
         let entry = &self.scene.instances[instance as usize];
-        let surface = &self.scene.meshes[entry.mesh].surface;
-        if entry.color.is_some() || surface.corner_uvs.is_empty() {
+        let mesh = &self.scene.meshes[entry.mesh];
+        let t = primitive as usize;
+        if let Some(color) = entry.color {
             return color;
         }
-        let t = primitive as usize;
+        let (color, surface) = (mesh.triangle_color(t), &mesh.surface);
+        if surface.corner_uvs.is_empty() {
+            return color;
+        }
         match surface
             .material(t)
             .and_then(|m| m.diffuse_texture.as_deref())

@@ -83,7 +83,7 @@ pub(in crate::scene) fn parse(
         inputs: vec![InputFile::new(file, "the scene")],
         budget,
     };
-    let shot = match spec.gltf.take() {
+    let mut shot = match spec.gltf.take() {
         Some(g) => Some(gltf_shot(&mut cx, g, base, gltf_flags)?),
         None if gltf_flags.camera != CameraChoice::First => {
             return Err(cx.error(
@@ -122,7 +122,7 @@ pub(in crate::scene) fn parse(
     }
     let has_lights = !spec.light.is_empty() || spec.environment.is_some();
     let lighting = lighting(&mut cx, spec.light, spec.environment, spec.render)?;
-    let (meshes, instances, instance_tracks) = match &shot {
+    let (meshes, instances, instance_tracks) = match &mut shot {
         Some(shot) => after_shot(shot, meshes, instances, instance_tracks),
         None => (meshes, instances, instance_tracks),
     };
@@ -202,23 +202,30 @@ fn gltf_shot(
     Ok(shot)
 }
 
-/// The `[gltf]` file's meshes and instances, then the TOML's (their mesh and instance indices
-/// moved past the file's), with the file's animated instances' tracks and the TOML's.
+/// The `[gltf]` file's meshes and instances (moved out of `shot`), then the TOML's (their mesh
+/// and instance indices moved past the file's), with the file's animated instances' tracks and
+/// the TOML's.
 fn after_shot(
-    shot: &Scene,
+    shot: &mut Scene,
     meshes: Vec<Mesh>,
     instances: Vec<Instance>,
     tracks: InstanceTracks,
 ) -> (Vec<Mesh>, Vec<Instance>, InstanceTracks) {
     let (mesh_base, instance_base) = (shot.meshes.len(), shot.instances.len());
-    let all_meshes = shot.meshes.iter().cloned().chain(meshes).collect();
+    let all_meshes = std::mem::take(&mut shot.meshes)
+        .into_iter()
+        .chain(meshes)
+        .collect();
     let moved = instances.into_iter().map(|i| Instance {
         mesh: i.mesh + mesh_base,
         ..i
     });
-    let all_instances = shot.instances.iter().cloned().chain(moved).collect();
+    let all_instances = std::mem::take(&mut shot.instances)
+        .into_iter()
+        .chain(moved)
+        .collect();
     let moved_tracks = tracks.into_iter().map(|(i, t)| (i + instance_base, t));
-    let all_tracks = shot.animation.instances.iter().cloned();
+    let all_tracks = std::mem::take(&mut shot.animation.instances).into_iter();
     (
         all_meshes,
         all_instances,
