@@ -2,18 +2,18 @@
 //! in the header) and PNG previews, each written to a temporary file beside the target and renamed
 //! into place only when complete.
 
+mod atomic;
 pub mod channels;
 
 use crate::camera::Camera;
-use anyhow::{Context, Result};
+use anyhow::Result;
+pub use atomic::{discard_unfinished_outputs, write_atomically};
 pub use channels::{Channel, ChannelSet, Compression, ExrOptions, Layout};
 use exr::prelude::{f16, FlatSamples, LayerAttributes};
 use glam::{DMat4, DVec4};
-use std::fs;
 use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Mutex, MutexGuard};
 
 /// A rendered image, row-major from the top: linear colour, coverage, planar depth and the
 /// pixel-centre hit's surface normal, ids and distance. A channel not in [`Film::channels`] was not
@@ -572,11 +572,11 @@ pub fn write_exr_channels(
         compression.encoding(),
         AnyChannels::sort(SmallVec::from_vec(list)),
     );
-    write_atomically(path, |tmp| {
+    write_atomically(path, |file| {
         let display = (display_width as usize, display_height as usize);
         Image::new(ImageAttributes::with_size(display), layer)
             .write()
-            .to_file(tmp)
+            .to_unbuffered(file)
             .map_err(|e| match e {
                 // Its message already is the I/O error's, which it also gives as its source.
                 exr::error::Error::Io(io) => io.into(),
@@ -708,8 +708,7 @@ fn write_png(
     color: png::ColorType,
     pixels: &[u8],
 ) -> Result<()> {
-    write_atomically(path, |tmp| {
-        let file = fs::File::create(tmp)?;
+    write_atomically(path, |file| {
         let mut encoder = png::Encoder::new(BufWriter::new(file), width, height);
         encoder.set_color(color);
         encoder.set_depth(png::BitDepth::Eight);
@@ -731,110 +730,9 @@ fn srgb8(linear: f32) -> u8 {
     (encoded * 255.0).round() as u8
 }
 
-/// Temporary files being written now, removed by [`discard_unfinished_outputs`] when the process
-/// is interrupted.
-static UNFINISHED: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
-
-fn unfinished() -> MutexGuard<'static, Vec<PathBuf>> {
-    UNFINISHED
-        .lock()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
-}
-
-/// Removes every temporary output still being written and returns with the registry locked, so
-/// that no rename can complete afterwards: the caller is about to exit (on SIGINT or SIGTERM).
-/// Every target is then either its previous file or a complete new one.
-pub fn discard_unfinished_outputs() -> MutexGuard<'static, Vec<PathBuf>> {
-    let mut files = unfinished();
-    for tmp in files.drain(..) {
-        let _ = fs::remove_file(tmp);
-    }
-    files
-}
-
-/// Runs `write` on a temporary file beside `path` (creating missing directories first), then
-/// renames it to `path`; on failure the temporary file is removed and `path` is left as it was.
-/// The temporary file is registered for [`discard_unfinished_outputs`] until it is renamed or
-/// removed. A `path` that is a character device (`/dev/null`) or a FIFO is not renamed onto
-/// (that would replace the device with a regular file): see `write_to_stream`.
-pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    if fs::metadata(path).is_ok_and(|m| crate::outputs::is_stream(&m.file_type())) {
-        return write_to_stream(path, write);
-    }
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create the output directory {}", dir.display()))?;
-    }
-    let tmp = temporary_path(path);
-    unfinished().push(tmp.clone());
-    let written = write(&tmp).and_then(|()| Ok(fs::File::open(&tmp)?.sync_all()?));
-    // The rename (or the removal) happens under the registry's lock, so an interrupt sees the
-    // temporary file either still registered or already in place.
-    let mut files = unfinished();
-    files.retain(|f| f != &tmp);
-    let result = written.and_then(|()| Ok(fs::rename(&tmp, path)?));
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    drop(files);
-    result.with_context(|| format!("cannot write {}", path.display()))
-}
-
-/// Writes a character device or FIFO `path`: `write` makes the whole file in the system's
-/// temporary directory (the EXR encoder seeks, which a FIFO cannot), which is then copied to
-/// `path` and removed.
-fn write_to_stream(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let staging = std::env::temp_dir().join(temporary_path(path).file_name().unwrap_or_default());
-    unfinished().push(staging.clone());
-    let written = write(&staging).and_then(|()| {
-        let mut target = fs::OpenOptions::new().write(true).open(path)?;
-        std::io::copy(&mut fs::File::open(&staging)?, &mut target)?;
-        Ok(())
-    });
-    let mut files = unfinished();
-    files.retain(|f| f != &staging);
-    let _ = fs::remove_file(&staging);
-    drop(files);
-    written.with_context(|| format!("cannot write {}", path.display()))
-}
-
-/// `dir/.name.PID.tmp` beside the target.
-fn temporary_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map_or("output".into(), |n| n.to_string_lossy().into_owned());
-    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn missing_directories_are_made_for_an_output() {
-        let dir = tempfile::tempdir().unwrap();
-        let target = dir.path().join("new/deeper/out.json");
-        write_atomically(&target, |tmp| Ok(fs::write(tmp, b"{}")?)).unwrap();
-        assert_eq!(fs::read(&target).unwrap(), b"{}");
-    }
-
-    #[test]
-    fn failed_write_leaves_previous_file_intact() {
-        let dir = tempfile::tempdir().unwrap();
-        let target = dir.path().join("out.exr");
-        fs::write(&target, b"previous").unwrap();
-        let err = write_atomically(&target, |tmp| {
-            fs::write(tmp, b"half")?;
-            anyhow::bail!("disk full")
-        });
-        assert!(err.is_err());
-        assert_eq!(fs::read(&target).unwrap(), b"previous");
-        assert_eq!(
-            fs::read_dir(dir.path()).unwrap().count(),
-            1,
-            "temporary file removed"
-        );
-    }
 
     #[test]
     fn srgb_endpoints() {

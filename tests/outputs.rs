@@ -198,3 +198,69 @@ fn two_outputs_naming_one_file_are_refused() {
     );
     assert!(d.join("a.exr").is_file() && d.join("p.png").is_file());
 }
+
+/// Runs `quatrace ARGS` in `dir` as PID 1 of a new PID namespace (`unshare -pf --mount-proc`),
+/// with `TMPDIR` set to `tmp`, so that every name the old `.NAME.PID.tmp` scheme would have used is
+/// known in advance.
+fn quatrace_as_pid_1(dir: &Path, tmp: &Path, args: &[&str]) -> std::process::Output {
+    let out = std::process::Command::new("unshare")
+        .args(["-pf", "--mount-proc", env!("CARGO_BIN_EXE_quatrace")])
+        .args(args)
+        .env("TMPDIR", tmp)
+        .current_dir(dir)
+        .output()
+        .expect("unshare runs");
+    out
+}
+
+#[cfg(unix)]
+#[test]
+fn links_planted_at_temporary_names_are_never_written_through() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    project(d);
+    let tmp = d.join("tmp");
+    fs::create_dir(&tmp).unwrap();
+    // Under the old scheme the run (PID 1 here; other PIDs for good measure) would stage its
+    // outputs at `.NAME.PID.tmp` beside them, and a stream's in the temporary directory, following
+    // any symlink found there: plant one at every such name, pointing at an input.
+    for pid in 1..=64 {
+        for name in ["x.exr", "x.png", "x.json"] {
+            std::os::unix::fs::symlink(d.join("s.toml"), d.join(format!(".{name}.{pid}.tmp")))
+                .unwrap();
+        }
+        std::os::unix::fs::symlink(d.join("t.obj"), tmp.join(format!(".null.{pid}.tmp"))).unwrap();
+    }
+    let before = snapshot(d);
+    let runs: [&[&str]; 2] = [
+        &[
+            "render", "s.toml", "-q", "-o", "x.exr", "--png", "x.png", "--stats", "x.json",
+        ],
+        &["render", "s.toml", "-q", "-o", "/dev/null"],
+    ];
+    for args in runs {
+        let out = quatrace_as_pid_1(d, &tmp, args);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let after = snapshot(d);
+    for (name, bytes) in &before {
+        assert_eq!(after.get(name), Some(bytes), "{name} changed");
+    }
+    assert_eq!(
+        read_exr(&d.join("x.exr")).width,
+        8,
+        "the EXR is still written"
+    );
+    assert!(fs::read(d.join("x.png")).unwrap().starts_with(b"\x89PNG"));
+    assert_stats_keys(&d.join("x.json"), &["triangles"]);
+    let left: Vec<_> = fs::read_dir(&tmp).unwrap().collect();
+    assert_eq!(
+        left.len(),
+        64,
+        "the stream's staging file left nothing in TMPDIR"
+    );
+}

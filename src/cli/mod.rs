@@ -6,6 +6,7 @@ use crate::outputs::{check_output_location, check_outputs, OutputFile};
 use crate::scene::Scene;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -180,5 +181,5 @@ fn milliseconds(since: Instant) -> f64 {
 
 fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     let json = serde_json::to_string_pretty(value)?;
-    crate::film::write_atomically(path, |tmp| Ok(std::fs::write(tmp, json + "\n")?))
+    crate::film::write_atomically(path, |file| Ok(file.write_all((json + "\n").as_bytes())?))
 }

@@ -2,6 +2,7 @@
 //! band, each an independent `quatrace render`), and the merge job that waits for it (`afterok`).
 
 use anyhow::{bail, Context, Result};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -175,7 +176,7 @@ impl FarmJob {
             (&scripts.render, self.render_script()),
             (&scripts.merge, self.merge_script()),
         ] {
-            crate::film::write_atomically(path, |tmp| Ok(std::fs::write(tmp, &text)?))?;
+            crate::film::write_atomically(path, |file| Ok(file.write_all(text.as_bytes())?))?;
         }
         Ok(scripts)
     }
