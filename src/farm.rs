@@ -180,14 +180,30 @@ fn hash_content(hasher: &mut blake3::Hasher, scene: &Scene) {
 
 /// The image hash and window recorded by [`crate::film::part_lines`] in a `quatrace.camera` text.
 pub fn parse_part_lines(text: &str) -> Option<(String, Tile)> {
-    let value = |key: &str| {
-        text.lines()
-            .find_map(|line| line.strip_prefix(key)?.strip_prefix(" = "))
-    };
-    let hash = value("image_hash")?.strip_prefix('"')?.strip_suffix('"')?;
-    let window = value("window")?.strip_prefix('[')?.strip_suffix(']')?;
+    let hash = header_string(text, "image_hash")?;
+    let window = header_value(text, "window")?
+        .strip_prefix('[')?
+        .strip_suffix(']')?;
     let window = parse_crop(&window.replace(' ', "")).ok()?;
     Some((hash.to_string(), window))
+}
+
+/// The value of the `key = value` line of a `quatrace.camera` text.
+fn header_value<'a>(text: &'a str, key: &str) -> Option<&'a str> {
+    text.lines()
+        .find_map(|line| line.strip_prefix(key)?.strip_prefix(" = "))
+}
+
+/// The quoted string of the `key = "…"` line of a `quatrace.camera` text.
+fn header_string<'a>(text: &'a str, key: &str) -> Option<&'a str> {
+    header_value(text, key)?
+        .strip_prefix('"')?
+        .strip_suffix('"')
+}
+
+/// The pixel checksum recorded by [`crate::film::pixel_checksum`] in a `quatrace.camera` text.
+pub fn recorded_pixel_checksum(text: &str) -> Option<&str> {
+    header_string(text, crate::film::PIXEL_CHECKSUM_KEY)
 }
 
 /// The `quatrace.camera` text with its window line set to `window`.

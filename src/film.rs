@@ -566,11 +566,13 @@ pub fn write_exr_channels(
         .collect::<Vec<_>>();
     attributes.software_name = Some(Text::from("quatrace"));
     attributes.layer_position = Vec2(window.x0 as i32, window.y0 as i32);
+    let channels = AnyChannels::sort(SmallVec::from_vec(list));
+    record_pixel_checksum(&mut attributes, &channels.list);
     let layer = Layer::new(
         (window.width() as usize, window.height() as usize),
         attributes,
         compression.encoding(),
-        AnyChannels::sort(SmallVec::from_vec(list)),
+        channels,
     );
     write_atomically(path, |file| {
         let display = (display_width as usize, display_height as usize);
@@ -645,7 +647,7 @@ fn miss_values(miss_value: f32) -> String {
 /// `miss` (what a missed pixel holds), `miss_value` (that of `Z` and `distance`, a TOML float),
 /// `layout` (whose channel names the file uses), `image_hash` (of the scene, its files and the
 /// options that change pixels: [`crate::farm::ImageIdentity`]) and `window` (`[x0, y0, x1, y1]`,
-/// the pixels the file holds). One attribute rather than several, because the encoder writes
+/// the pixels the file holds); [`write_exr_channels`] adds `pixels_blake3` ([`pixel_checksum`]). One attribute rather than several, because the encoder writes
 /// extra attributes in hash order and the files must be identical run to run.
 pub fn camera_attributes(
     camera: &Camera,
@@ -694,6 +696,56 @@ pub fn part_lines(image_hash: &str, window: Tile) -> String {
         "image_hash = \"{image_hash}\"\nwindow = [{}, {}, {}, {}]\n",
         window.x0, window.y0, window.x1, window.y1
     )
+}
+
+/// The key of the `quatrace.camera` line that records [`pixel_checksum`].
+pub const PIXEL_CHECKSUM_KEY: &str = "pixels_blake3";
+
+/// BLAKE3 (64 hex digits) of a layer's decoded samples: for each channel in the file's order, its
+/// name, sample type, count and the samples' bits in memory (little-endian on every machine
+/// quatrace is built for; one of the other byte order would only see a mismatch and redo the
+/// work). Lossless compression round-trips
+/// them exactly, so a file reads back to its recorded checksum unless a byte of it changed.
+pub fn pixel_checksum(channels: &[exr::prelude::AnyChannel<FlatSamples>]) -> String {
+    use half::slice::HalfFloatSliceExt;
+    let mut hasher = blake3::Hasher::new();
+    for channel in channels {
+        let (kind, count) = match &channel.sample_data {
+            FlatSamples::F16(v) => ("half", v.len()),
+            FlatSamples::F32(v) => ("float", v.len()),
+            FlatSamples::U32(v) => ("uint", v.len()),
+        };
+        hasher.update(format!("{} {kind} {count}\n", channel.name).as_bytes());
+        let bytes: &[u8] = match &channel.sample_data {
+            FlatSamples::F16(v) => bytemuck::cast_slice(v.reinterpret_cast()),
+            FlatSamples::F32(v) => bytemuck::cast_slice(v),
+            FlatSamples::U32(v) => bytemuck::cast_slice(v),
+        };
+        hasher.update(bytes);
+    }
+    hasher.finalize().to_hex().to_string()
+}
+
+/// Sets the [`PIXEL_CHECKSUM_KEY`] line of the `quatrace.camera` text (if there is one) to the
+/// checksum of `channels`, so that `--skip-existing` and `merge` can verify the pixels later.
+fn record_pixel_checksum(
+    attributes: &mut LayerAttributes,
+    channels: &[exr::prelude::AnyChannel<FlatSamples>],
+) {
+    use exr::meta::attribute::{AttributeValue, Text};
+    let key = Text::from("quatrace.camera");
+    let Some(AttributeValue::Text(text)) = attributes.other.get(&key) else {
+        return;
+    };
+    let prefix = format!("{PIXEL_CHECKSUM_KEY} = ");
+    let mut lines: String = (text.to_string().lines())
+        .filter(|line| !line.starts_with(&prefix))
+        .map(|line| format!("{line}\n"))
+        .collect();
+    lines += &format!("{prefix}\"{}\"\n", pixel_checksum(channels));
+    attributes
+        .other
+        .insert(key, AttributeValue::Text(Text::from(lines.as_str())));
 }
 
 /// Writes 8-bit RGB pixels as PNG, atomically.

@@ -137,11 +137,14 @@ fn a_layout_renames_and_changes_nothing_else() {
         }
         assert_eq!(exr.world_to_ndc, plain.world_to_ndc);
         assert_eq!(exr.world_to_camera, plain.world_to_camera);
-        // The header differs in the layout's name only (and so in the image hash).
+        // The header differs in the layout's name only (and so in the image hash, and in the
+        // pixel checksum, which covers the channels' names).
         let mut camera = header_camera(&exr);
         assert_eq!(camera["layout"].as_str(), Some(layout));
         camera.insert("layout".into(), "plain".into());
-        camera.insert("image_hash".into(), plain_camera["image_hash"].clone());
+        for key in ["image_hash", "pixels_blake3"] {
+            camera.insert(key.into(), plain_camera[key].clone());
+        }
         assert_eq!(camera, plain_camera, "{layout}");
     }
 }

@@ -3,9 +3,9 @@
 use super::args::frame_range;
 use super::image::OutputArgs;
 use super::{usage, Cli, Command};
-use crate::farm::merge::{check_parts, write_merged, Part};
+use crate::farm::merge::{check_parts, write_merged, MergeError, Part};
 use crate::farm::slurm::{check_sbatch, submit, FarmJob};
-use crate::outputs::{check_outputs, OutputFile};
+use crate::outputs::{check_output_location, check_outputs, OutputFile};
 use crate::scene::InputFile;
 use anyhow::{Context, Result};
 use clap::Parser;
@@ -22,7 +22,7 @@ pub struct MergeArgs {
     output: PathBuf,
 
     /// Do nothing when FULL.exr already is the whole of the parts' image (same image_hash,
-    /// whole window, reads back complete).
+    /// whole window, reads back complete with the pixels its header's checksum records).
     #[arg(long)]
     skip_existing: bool,
 }
@@ -96,27 +96,47 @@ pub fn run_merge(args: &MergeArgs) -> Result<()> {
             role: "a part".into(),
         })
         .collect();
+    check_output_location(&args.output).map_err(usage)?;
     check_outputs(&[OutputFile::new(&args.output, "-o")], &inputs).map_err(usage)?;
+    if let Some((path, why)) = (args.parts.iter())
+        .find_map(|path| crate::scene::unreadable_input(path).map(|why| (path, why)))
+    {
+        return Err(MergeError(format!("{}: the part {why}", path.display())).into());
+    }
     let parts = args
         .parts
         .iter()
         .map(|path| Part::read(path))
         .collect::<Result<Vec<_>>>()?;
     check_parts(&parts)?;
-    if args.skip_existing && args.output.exists() {
-        if let Ok(existing) = Part::read(&args.output) {
-            let (width, height) = parts[0].display;
-            let whole = crate::film::Tile::full(width, height);
-            if existing.image_hash == parts[0].image_hash && existing.window == whole {
-                eprintln!("skipped {}: already this image", args.output.display());
-                return Ok(());
-            }
-        }
+    if args.skip_existing && already_merged(&args.output, &parts[0]) {
+        eprintln!("skipped {}: already this image", args.output.display());
+        return Ok(());
     }
     let count = parts.len();
     write_merged(parts, &args.output)?;
     eprintln!("merged {count} parts -> {}", args.output.display());
     Ok(())
+}
+
+/// Whether `out` is a regular file holding the whole image that `part` is a window of, its pixels
+/// verified against its checksum (a FIFO or device is never opened to look; a damaged file is
+/// merged again, saying so).
+fn already_merged(out: &std::path::Path, part: &Part) -> bool {
+    if !std::fs::metadata(out).is_ok_and(|m| m.is_file()) {
+        return false;
+    }
+    match Part::read(out) {
+        Ok(existing) => {
+            let (width, height) = part.display;
+            let whole = crate::film::Tile::full(width, height);
+            existing.image_hash == part.image_hash && existing.window == whole
+        }
+        Err(e) => {
+            eprintln!("note: {e}; merging it again");
+            false
+        }
+    }
 }
 
 /// `farm …`.

@@ -14,7 +14,7 @@ use crate::render::{render, render_window};
 use crate::scene::{Lighting, Scene};
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Debug, clap::Args)]
@@ -43,8 +43,10 @@ pub(super) struct OutputArgs {
     pub(super) tile: Option<crate::farm::Band>,
 
     /// Skip a frame whose EXR already exists and is this very image: its header's image_hash
-    /// (scene, files, options) and window match this run's, and it reads back whole. A farm's
-    /// retried or requeued task so never redoes finished work.
+    /// (scene, files, options) and window match this run's, and it reads back whole with the
+    /// pixels whose checksum its header records; --png, --depth-png and --stats files must be
+    /// there too. A farm's retried or requeued task so never redoes finished work; a damaged file
+    /// is rendered again.
     #[arg(long)]
     pub(super) skip_existing: bool,
 
@@ -442,9 +444,22 @@ impl ImageJob<'_> {
         self.identity.image_hash(&settings)
     }
 
-    /// Whether `--skip-existing` finds `exr` already holding this image's window (`hash`).
-    pub(super) fn already_done(&self, exr: &Path, hash: &str) -> bool {
-        if !self.args.skip_existing || !exr.exists() {
+    /// Whether `--skip-existing` finds this frame's outputs already in place: its EXR a regular
+    /// file holding this image's window (`hash`) with its pixels verified against the header's
+    /// checksum, and every other output asked for (`--png`, `--depth-png`, `--stats`) a regular
+    /// file. A FIFO or device is never opened to look; anything else is rendered again, saying why.
+    pub(super) fn already_done(&self, outputs: &Outputs, hash: &str) -> bool {
+        let exr = &outputs.exr;
+        if !self.args.skip_existing || !std::fs::metadata(exr).is_ok_and(|m| m.is_file()) {
+            return false;
+        }
+        let sidecars = [&outputs.png, &outputs.depth_png, &outputs.stats];
+        if let Some(missing) = (sidecars.into_iter().flatten()).find(|p| !p.is_file()) {
+            eprintln!(
+                "note: {} is not there (as a regular file); rendering {} again",
+                missing.display(),
+                exr.display()
+            );
             return false;
         }
         match crate::farm::merge::Part::read(exr) {
@@ -467,7 +482,7 @@ impl ImageJob<'_> {
     pub(super) fn render_frame(&self, scene: &Scene, outputs: &Outputs) -> Result<()> {
         let (args, method, load_ms) = (self.args, self.method, self.load_ms);
         let image_hash = self.image_hash(scene);
-        if self.already_done(&outputs.exr, &image_hash) {
+        if self.already_done(outputs, &image_hash) {
             if !args.input.quiet {
                 eprintln!("skipped {}: already this image", outputs.exr.display());
             }

@@ -33,7 +33,8 @@ fn refuse(message: String) -> anyhow::Error {
 
 impl Part {
     /// Reads a whole part, strictly (a truncated or damaged file is an error), and what its header
-    /// says of it; a file that is not an EXR written by quatrace is refused.
+    /// says of it, its pixels verified against the checksum the header records
+    /// ([`crate::film::pixel_checksum`]); a file that is not an EXR written by quatrace is refused.
     pub fn read(path: &Path) -> Result<Part> {
         use exr::meta::attribute::AttributeValue;
         use exr::prelude::{read, ReadChannels, ReadLayers, Text, Vec2};
@@ -76,6 +77,16 @@ impl Part {
         let Some((image_hash, window)) = super::parse_part_lines(&camera_text) else {
             return Err(not_ours("its header has no image_hash and window"));
         };
+        let Some(recorded) = super::recorded_pixel_checksum(&camera_text) else {
+            return Err(not_ours(
+                "its header records no pixel checksum: it was written by an older quatrace",
+            ));
+        };
+        if crate::film::pixel_checksum(&layer.channel_data.list) != recorded {
+            return Err(refuse(format!(
+                "{name}: damaged: its pixels are not those whose checksum its header records"
+            )));
+        }
         let position = layer.attributes.layer_position;
         // In i64, so that no position or size a file holds can overflow.
         let data_window = [
@@ -140,6 +151,12 @@ pub fn check_parts(parts: &[Part]) -> Result<()> {
                  scene file, frame or option that changes pixels)"
             )));
         }
+        if shared_header(part) != shared_header(first) {
+            return Err(refuse(format!(
+                "{pair} record different cameras or options in their quatrace.camera headers \
+                 (beyond their windows and pixel checksums)"
+            )));
+        }
         if part.display != first.display
             || part.channel_kinds() != first.channel_kinds()
             || part.compression != first.compression
@@ -171,6 +188,19 @@ pub fn check_parts(parts: &[Part]) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+/// A part's `quatrace.camera` text without the lines that differ between the parts of one image
+/// (its window and pixel checksum).
+fn shared_header(part: &Part) -> String {
+    let own = [
+        "window = ".to_string(),
+        format!("{} = ", crate::film::PIXEL_CHECKSUM_KEY),
+    ];
+    (part.camera_text.lines())
+        .filter(|line| !own.iter().any(|key| line.starts_with(key.as_str())))
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 /// The first pixel, row by row, in no part's window (the parts are known not to cover all).
