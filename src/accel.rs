@@ -20,7 +20,7 @@ pub mod kernels {
 use crate::camera::Camera;
 use crate::scene::{face_normal, Mesh, Scene};
 use crate::transform::InstanceTransform;
-use glam::{DVec3, Vec2, Vec3A};
+use glam::{DVec3, Vec2, Vec3, Vec3A};
 use obvhs::{
     aabb::Aabb, bvh2::reinsertion::ReinsertionOptimizer, cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh,
     cwbvh::node::CwBvhNode, cwbvh::CwBvh, ploc::PlocBuilder, triangle::Triangle, Boundable,
@@ -30,7 +30,7 @@ use std::cell::Cell;
 use std::collections::HashSet;
 use std::hash::BuildHasherDefault;
 use traversal::{intersect_node, octant_inv4, traverse, TraversalStack};
-use triangle::PreparedRay;
+use triangle::{Frame, PreparedRay};
 
 /// BVH build quality: a trade of build time against trace time (both measured by `quatrace bench`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -193,10 +193,14 @@ impl WorldRay {
     }
 }
 
-/// One mesh's BVH with its triangles laid out in BVH leaf order.
+/// One mesh's BVH with its triangles laid out in BVH leaf order, in its own [`Frame`].
 pub struct Blas {
     bvh: CwBvh,
-    /// Triangle vertices, indexed by the BVH's primitive slot.
+    /// The coordinates of the BVH and the triangles.
+    frame: Frame,
+    /// The mesh's bounds in instance space, [`Mesh::bounds`].
+    bounds: (DVec3, DVec3),
+    /// Triangle vertices in the frame's coordinates, indexed by the BVH's primitive slot.
     triangles: Vec<[Vec3A; 3]>,
     /// The mesh (OBJ) triangle index of each primitive slot.
     triangle_ids: Vec<u32>,
@@ -394,13 +398,38 @@ fn position_key(t: &Triangle) -> [[u32; 3]; 3] {
     key
 }
 
+/// Per axis, the largest power of two that divides every vertex coordinate of the mesh: the ulp
+/// of the least nonzero magnitude (a coordinate of larger magnitude has a larger ulp, a multiple
+/// of it); 1 on an axis where every coordinate is 0.
+fn coordinate_grid(mesh: &Mesh) -> DVec3 {
+    use rayon::prelude::*;
+    let nonzero = |p: &Vec3| {
+        let magnitude = p.abs();
+        Vec3::select(magnitude.cmpeq(Vec3::ZERO), Vec3::INFINITY, magnitude)
+    };
+    let least = (mesh.positions.par_iter())
+        .map(nonzero)
+        .reduce(|| Vec3::INFINITY, Vec3::min);
+    DVec3::from_array(least.to_array().map(|m| {
+        if m.is_finite() {
+            f64::from(m.next_up()) - f64::from(m)
+        } else {
+            1.0
+        }
+    }))
+}
+
 impl Blas {
-    /// Builds the BLAS of a mesh, leaving degenerate (no ray can hit them; loading counts them)
-    /// and duplicate triangles out.
+    /// Builds the BLAS of a mesh in its [`Frame`], leaving degenerate (no ray can hit them; loading
+    /// counts them) and duplicate triangles out.
     pub fn build(mesh: &Mesh, settings: BuildSettings) -> Self {
         use rayon::prelude::*;
+        let bounds = mesh.bounds();
+        let frame = Frame::of(bounds, coordinate_grid(mesh));
+        // Exact: see Frame::of.
+        let in_frame = |v: Vec3| Vec3A::from((v.as_dvec3() - frame.shift).as_vec3());
         let triangle = |i: u32| {
-            let [v0, v1, v2] = mesh.triangle_vertices(i as usize).map(Vec3A::from);
+            let [v0, v1, v2] = mesh.triangle_vertices(i as usize).map(in_frame);
             Triangle { v0, v1, v2 }
         };
         // The mesh's triangles kept, by index; no copy of them is made before the final order.
@@ -433,6 +462,8 @@ impl Blas {
             .unzip();
         Self {
             bvh,
+            frame,
+            bounds,
             triangles,
             triangle_ids,
             duplicates,
@@ -557,13 +588,14 @@ fn until_found<'a>(
 struct InstanceEntry {
     blas: usize,
     transform: InstanceTransform,
-    /// The middle of the mesh's bounds, in instance space: local rays test from there.
-    centre: DVec3,
+    /// The BLAS's frame: local rays test in its coordinates, from the point nearest its centre.
+    frame: Frame,
 }
 
 impl InstanceEntry {
     /// The world ray carried into instance space by the inverse sandwich (docs/math.md, Instances).
-    /// Its `f32` tests start at the point of the ray nearest the mesh's centre.
+    /// Its `f32` tests run in the BLAS's frame, from the point of the ray nearest the mesh's
+    /// centre.
     #[inline(always)]
     fn local_ray(&self, world: &WorldRay) -> PreparedRay {
         let origin = self.transform.local_from_world_point(world.origin);
@@ -578,7 +610,7 @@ impl InstanceEntry {
             local_origin,
             self.transform.local_from_world_vector(direction),
             near,
-            self.centre,
+            &self.frame,
         )
     }
 }
@@ -594,28 +626,24 @@ impl Accel {
     /// Builds one BLAS per mesh and the TLAS over the instances' world bounds.
     pub fn build(scene: &Scene, settings: BuildSettings) -> Self {
         use rayon::prelude::*;
-        let blases = scene
+        let blases: Vec<Blas> = scene
             .meshes
             .par_iter()
             .map(|mesh| Blas::build(mesh, settings))
             .collect();
-        let mesh_bounds: Vec<(DVec3, DVec3)> = scene.meshes.par_iter().map(Mesh::bounds).collect();
         let instances = scene
             .instances
             .iter()
-            .map(|inst| {
-                let (lo, hi) = mesh_bounds[inst.mesh];
-                InstanceEntry {
-                    blas: inst.mesh,
-                    transform: inst.transform,
-                    centre: (lo + hi) / 2.0,
-                }
+            .map(|inst| InstanceEntry {
+                blas: inst.mesh,
+                transform: inst.transform,
+                frame: blases[inst.mesh].frame,
             })
             .collect();
         let bounds: Vec<Aabb> = scene
             .instances
             .iter()
-            .map(|inst| world_bounds(mesh_bounds[inst.mesh], &inst.transform))
+            .map(|inst| world_bounds(blases[inst.mesh].bounds, &inst.transform))
             .collect();
         let tlas = build_bvh(&PrimitiveBoxes::of(&bounds), settings);
         Self {

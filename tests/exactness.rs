@@ -6,6 +6,10 @@
 //! - A sphere 2·10⁻⁴ across, 10³ away in a generic direction, filling a narrow field of view
 //!   (triangles ~7 pixels across): with the `f32` set-up from the eye, 14 % of the image flipped
 //!   between hit and miss, until the `f32` tests started at the ray's point nearest the mesh.
+//! - An icosphere of radius 48 whose vertices sit at ~10⁶ (on `f32`'s 1/16 grid there), seen from
+//!   145 away, baked into the OBJ and instanced there: rounding the ray's shifted `f32` origin at
+//!   10⁶ moved the ray off its line by up to 0.03 units (17 pixels flipped between hit and miss, a
+//!   depth 96 % off), until the `f32` tests ran in the BLAS's own frame, centred on its bounds.
 
 mod common;
 use common::*;
@@ -102,6 +106,139 @@ fn far_tiny_sphere(dir: &Path) {
     .unwrap();
 }
 
+/// The centre of the far icosphere, and its radius.
+const FAR_CENTRE: DVec3 = DVec3::new(1e6, 1e6, -1e6);
+const ICOSPHERE_RADIUS: f64 = 48.0;
+
+/// An icosahedron subdivided three times (1280 triangles), its vertices at `radius` from the
+/// origin: `(positions, triangles)`, faces wound outward.
+fn icosphere(radius: f64) -> (Vec<DVec3>, Vec<[usize; 3]>) {
+    let g = (1.0 + 5f64.sqrt()) / 2.0;
+    let mut positions: Vec<DVec3> = [
+        (-1.0, g, 0.0),
+        (1.0, g, 0.0),
+        (-1.0, -g, 0.0),
+        (1.0, -g, 0.0),
+        (0.0, -1.0, g),
+        (0.0, 1.0, g),
+        (0.0, -1.0, -g),
+        (0.0, 1.0, -g),
+        (g, 0.0, -1.0),
+        (g, 0.0, 1.0),
+        (-g, 0.0, -1.0),
+        (-g, 0.0, 1.0),
+    ]
+    .map(|(x, y, z)| DVec3::new(x, y, z).normalize())
+    .to_vec();
+    let mut faces = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..3 {
+        let mut midpoints = std::collections::HashMap::new();
+        let mut midpoint = |a: usize, b: usize, positions: &mut Vec<DVec3>| {
+            *midpoints.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                positions.push((positions[a] + positions[b]).normalize());
+                positions.len() - 1
+            })
+        };
+        faces = faces
+            .iter()
+            .flat_map(|&[a, b, c]| {
+                let ab = midpoint(a, b, &mut positions);
+                let bc = midpoint(b, c, &mut positions);
+                let ca = midpoint(c, a, &mut positions);
+                [[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]
+            })
+            .collect();
+    }
+    (positions.iter().map(|&p| p * radius).collect(), faces)
+}
+
+/// The OBJ text of a mesh.
+fn obj_text(positions: &[DVec3], faces: &[[usize; 3]]) -> String {
+    let mut text = String::new();
+    for p in positions {
+        text += &format!("v {:?} {:?} {:?}\n", p.x, p.y, p.z);
+    }
+    for [a, b, c] in faces {
+        text += &format!("f {} {} {}\n", a + 1, b + 1, c + 1);
+    }
+    text
+}
+
+/// The TOML scene of a camera 145 from the far icosphere's centre, looking at it, and `meshes`.
+fn far_icosphere_scene(meshes: &str) -> String {
+    let eye = FAR_CENTRE + 145.0 * DVec3::new(0.36, 0.48, 0.8);
+    format!(
+        "[camera]\nposition = [{:?}, {:?}, {:?}]\nlook_at = [{:?}, {:?}, {:?}]\nfov_y_deg = 50.0\n\
+         [image]\nwidth = 320\nheight = 240\n{meshes}",
+        eye.x, eye.y, eye.z, FAR_CENTRE.x, FAR_CENTRE.y, FAR_CENTRE.z
+    )
+}
+
+/// Writes the icosphere baked at ~10⁶: its OBJ vertices `FAR_CENTRE + p`, each on the 1/16 grid
+/// (`f32`'s there, so that the file's decimals are exact in `f32`).
+fn far_baked_icosphere(dir: &Path) {
+    let (positions, faces) = icosphere(ICOSPHERE_RADIUS);
+    let on_grid = |x: f64| (x * 16.0).round() / 16.0;
+    let baked: Vec<DVec3> = positions
+        .iter()
+        .map(|&p| (FAR_CENTRE + p).to_array().map(on_grid).into())
+        .collect();
+    fs::write(dir.join("far_ball.obj"), obj_text(&baked, &faces)).unwrap();
+    let meshes =
+        "[[mesh]]\nname = \"ball\"\npath = \"far_ball.obj\"\n[[instance]]\nmesh = \"ball\"\n";
+    fs::write(dir.join("far_baked.toml"), far_icosphere_scene(meshes)).unwrap();
+}
+
+/// Writes the same icosphere about the origin (its vertices on the 1/16 grid), instanced at
+/// `FAR_CENTRE`: the same world triangles as [`far_baked_icosphere`].
+fn far_instanced_icosphere(dir: &Path) {
+    let (positions, faces) = icosphere(ICOSPHERE_RADIUS);
+    let on_grid = |x: f64| (x * 16.0).round() / 16.0;
+    let local: Vec<DVec3> = positions
+        .iter()
+        .map(|p| p.to_array().map(on_grid).into())
+        .collect();
+    fs::write(dir.join("ball.obj"), obj_text(&local, &faces)).unwrap();
+    let c = FAR_CENTRE;
+    let meshes = format!(
+        "[[mesh]]\nname = \"ball\"\npath = \"ball.obj\"\n[[instance]]\nmesh = \"ball\"\n\
+         translation = [{:?}, {:?}, {:?}]\n",
+        c.x, c.y, c.z
+    );
+    fs::write(dir.join("far_instanced.toml"), far_icosphere_scene(&meshes)).unwrap();
+}
+
+#[test]
+fn a_far_baked_icosphere_is_covered_and_exact_on_both_paths() {
+    assert_exact_on_both_paths(far_baked_icosphere, "far_baked.toml");
+}
+
+#[test]
+fn a_far_instanced_icosphere_is_covered_and_exact_on_both_paths() {
+    assert_exact_on_both_paths(far_instanced_icosphere, "far_instanced.toml");
+}
+
 #[test]
 fn sunk_cubes_on_a_huge_ground_have_exact_depths_on_both_paths() {
     assert_exact_on_both_paths(sunk_cubes, "sunk.toml");
@@ -110,6 +247,39 @@ fn sunk_cubes_on_a_huge_ground_have_exact_depths_on_both_paths() {
 #[test]
 fn a_tiny_far_sphere_is_covered_and_exact_on_both_paths() {
     assert_exact_on_both_paths(far_tiny_sphere, "far.toml");
+}
+
+/// What one path's image does against the `f64` brute force.
+#[derive(Debug, Default)]
+struct Agreement {
+    /// Pixels covered by the path or by the brute force only.
+    edge_pixels: usize,
+    /// Pixels covered by both whose depths are further apart than 2 ulps.
+    wrong_depths: usize,
+    /// The largest relative depth error over the pixels covered by both.
+    worst_error: f64,
+    /// Pixels covered by both.
+    compared: usize,
+}
+
+impl Agreement {
+    /// The path's `A` and `Z` channels against the brute force's depths.
+    fn of(image: &Exr, truth: &[Option<f64>]) -> Self {
+        let mut agreement = Self::default();
+        for (k, truth) in truth.iter().enumerate() {
+            let covered = image.channel("A")[k] == 1.0;
+            let Some(truth) = truth.filter(|_| covered) else {
+                // A pixel centre exactly on a silhouette edge may count as covered in f32 only.
+                agreement.edge_pixels += usize::from(covered || truth.is_some());
+                continue;
+            };
+            let error = (f64::from(image.channel("Z")[k]) - truth).abs() / truth;
+            agreement.worst_error = agreement.worst_error.max(error);
+            agreement.wrong_depths += usize::from(error > 2.0 * f64::from(f32::EPSILON));
+            agreement.compared += 1;
+        }
+        agreement
+    }
 }
 
 /// Both paths cover the same pixels as each other and (but for a few silhouette pixels) as the
@@ -126,40 +296,21 @@ fn assert_exact_on_both_paths(write: fn(&Path), name: &str) {
         );
         read_exr(&dir.path().join("d.exr"))
     });
-    let (mut compared, mut edge_pixels) = (0, 0);
-    for (k, truth) in truth.iter().enumerate() {
-        let (a_ray, a_raster) = (ray.channel("A")[k], raster.channel("A")[k]);
-        assert_eq!(
-            a_ray, a_raster,
-            "{name} pixel {k}: coverage differs between the paths"
+    let differing = (ray.channel("A").iter().zip(raster.channel("A")))
+        .filter(|(a, b)| a != b)
+        .count();
+    let [ray, raster] = [ray, raster].map(|image| Agreement::of(&image, &truth));
+    let exact = |a: &Agreement| a.wrong_depths == 0 && a.edge_pixels <= 4;
+    assert!(
+        differing == 0 && exact(&ray) && exact(&raster),
+        "{name}: {differing} pixels covered by one path only; against the f64 brute force, \
+         render: {ray:?}, raster: {raster:?}"
+    );
+    for agreement in [ray, raster] {
+        assert!(
+            agreement.compared > 320 * 240 / 6,
+            "{name}: {} pixels compared",
+            agreement.compared
         );
-        let Some(truth) = truth else {
-            // A pixel centre exactly on a silhouette edge may count as covered in f32 only.
-            edge_pixels += usize::from(a_ray == 1.0);
-            continue;
-        };
-        if a_ray == 0.0 {
-            edge_pixels += 1;
-            continue;
-        }
-        for (path, z) in [
-            ("render", ray.channel("Z")[k]),
-            ("raster", raster.channel("Z")[k]),
-        ] {
-            let error = (f64::from(z) - truth).abs() / truth;
-            assert!(
-                error <= 2.0 * f64::from(f32::EPSILON),
-                "{name}: {path} pixel {k}: Z = {z}, the f64 truth {truth} (relative error {error:e})"
-            );
-        }
-        compared += 1;
     }
-    assert!(
-        compared > 320 * 240 / 6,
-        "{name}: {compared} pixels compared"
-    );
-    assert!(
-        edge_pixels <= 4,
-        "{name}: {edge_pixels} pixels covered by f32 or f64 only"
-    );
 }

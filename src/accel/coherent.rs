@@ -49,11 +49,16 @@ impl Affine {
         values
     }
 
-    /// The same function of instance-local points: `f(T + q (S ⊙ (M x M)) q*)`.
-    fn to_local(self, t: &InstanceTransform) -> Self {
-        Self {
+    /// The same function of a BLAS frame's coordinates `x` (instance space `x + shift`):
+    /// `f(T + q (S ⊙ (M (x + shift) M)) q*)`.
+    fn to_frame(self, t: &InstanceTransform, shift: DVec3) -> Self {
+        let local = Self {
             n: t.local_from_world_covector(self.n),
             c: self.at(t.translation),
+        };
+        Self {
+            n: local.n,
+            c: local.at(shift),
         }
     }
 }
@@ -146,13 +151,15 @@ impl Bounds {
         }
     }
 
+    /// The same functions of the coordinates of a BLAS frame whose origin is `shift` in the space
+    /// of the instance placed by `t`.
     #[inline(always)]
-    fn to_local(self, t: &InstanceTransform) -> Self {
+    fn to_frame(self, t: &InstanceTransform, shift: DVec3) -> Self {
         Self {
-            planes: self.planes.map(|p| p.to_local(t)),
-            mass: self.mass.to_local(t),
-            offset_x: self.offset_x.to_local(t),
-            offset_y: self.offset_y.to_local(t),
+            planes: self.planes.map(|p| p.to_frame(t, shift)),
+            mass: self.mass.to_frame(t, shift),
+            offset_x: self.offset_x.to_frame(t, shift),
+            offset_y: self.offset_y.to_frame(t, shift),
             centre: self.centre,
             near: self.near,
         }
@@ -608,7 +615,7 @@ impl Accel {
                 for slot in first..first + count {
                     let instance = self.tlas.primitive_indices[slot];
                     let entry = &self.instances[instance as usize];
-                    let local = bounds.to_local(&entry.transform);
+                    let local = bounds.to_frame(&entry.transform, entry.frame.shift);
                     local_rays
                         .next_instance(entry.transform.local_from_world_point(camera.position));
                     let blas = &self.blases[entry.blas];

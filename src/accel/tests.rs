@@ -456,31 +456,83 @@ fn packets_equal_single_rays_on_every_scene() {
     scenes.push(many_instances(150, &mut rng()));
     for mut scene in scenes {
         scene.set_resolution(157, 93);
-        let accel = Accel::build(&scene, BvhQuality::Fast.settings());
-        let camera = &scene.camera;
-        let mut compared = 0;
-        for tile in crate::film::tiles(crate::film::Tile::full(camera.width, camera.height)) {
-            let mut pixels = Vec::new();
-            accel.trace_primary(camera, tile, |hits| {
-                let mut any = false;
-                for (i, j, packet_hit) in hits.iter() {
-                    let ray = WorldRay::from_camera(camera, camera.pixel_ray_direction(i, j));
-                    assert_eq!(
-                        packet_hit.copied(),
-                        accel.intersect(&ray),
-                        "pixel ({i}, {j})"
-                    );
-                    compared += usize::from(packet_hit.is_some());
-                    any |= packet_hit.is_some();
-                    pixels.push((i, j));
-                }
-                assert_eq!(hits.any(), any);
-            });
-            pixels.sort_by_key(|&(i, j)| (j, i));
-            assert!(pixels.into_iter().eq(tile.pixels()), "each pixel once");
-        }
-        assert!(compared > 0);
+        assert_packets_equal_single_rays(&scene);
     }
+}
+
+/// Every pixel's packet hit is the single-ray hit of its centre ray, each pixel given once.
+fn assert_packets_equal_single_rays(scene: &Scene) {
+    let accel = Accel::build(scene, BvhQuality::Fast.settings());
+    let camera = &scene.camera;
+    let mut compared = 0;
+    for tile in crate::film::tiles(crate::film::Tile::full(camera.width, camera.height)) {
+        let mut pixels = Vec::new();
+        accel.trace_primary(camera, tile, |hits| {
+            let mut any = false;
+            for (i, j, packet_hit) in hits.iter() {
+                let ray = WorldRay::from_camera(camera, camera.pixel_ray_direction(i, j));
+                assert_eq!(
+                    packet_hit.copied(),
+                    accel.intersect(&ray),
+                    "pixel ({i}, {j})"
+                );
+                compared += usize::from(packet_hit.is_some());
+                any |= packet_hit.is_some();
+                pixels.push((i, j));
+            }
+            assert_eq!(hits.any(), any);
+        });
+        pixels.sort_by_key(|&(i, j)| (j, i));
+        assert!(pixels.into_iter().eq(tile.pixels()), "each pixel once");
+    }
+    assert!(compared > 0);
+}
+
+/// A mesh baked 10⁶ from the origin is tested in its own frame: the shift is exact (each stored
+/// vertex plus the shift is the mesh's vertex), and the BVH under every preset, the brute force
+/// and the packets agree on it.
+#[test]
+fn a_far_baked_mesh_is_tested_exactly_in_its_own_frame() {
+    let (positions, triangles) = crate::scene::builtin::sphere(24, false);
+    let far = DVec3::new(1e6, 1e6, -1e6);
+    let baked = (positions.iter())
+        .map(|p| (far + 48.0 * p.as_dvec3()).as_vec3())
+        .collect();
+    let scene = one_instance_scene(mesh("far", (baked, triangles)));
+    let accel = Accel::build(&scene, BvhQuality::Fast.settings());
+    let blas = &accel.blases[0];
+    let shift = blas.frame.shift;
+    assert!((shift - far).abs().max_element() < 1.0, "{shift}");
+    for (triangle, &id) in blas.triangles.iter().zip(&blas.triangle_ids) {
+        let mesh = scene.meshes[0].triangle_vertices(id as usize);
+        let unshifted = triangle.map(|v| v.as_dvec3() + shift);
+        assert_eq!(unshifted, mesh.map(|v| v.as_dvec3()));
+    }
+    assert_bvh_equals_brute_force(&scene, &random_rays(&scene, 2000, &mut rng()));
+    assert_packets_equal_single_rays(&scene);
+}
+
+/// An axis is shifted only where every coordinate minus the shift is exact in `f32`: 2²⁴ steps of
+/// the finest coordinate's grid at most.
+#[test]
+fn frames_shift_only_the_axes_they_can_shift_exactly() {
+    let sixteenth = 1.0 / 16.0;
+    let lo = DVec3::new(1e6 - 48.0, 1.0, -3e6);
+    let hi = DVec3::new(1e6 + 48.0, 1e6, -1e6);
+    let grid = DVec3::new(sixteenth, f64::from(f32::EPSILON), 0.125);
+    let frame = Frame::of((lo, hi), grid);
+    assert_eq!(frame.shift, DVec3::new(1e6, 0.0, -2e6));
+    assert_eq!(frame.centre, (lo + hi) / 2.0 - frame.shift);
+    // 2²⁴ steps either side is the limit.
+    let reach = sixteenth * f64::from(1u32 << 24);
+    let offset = DVec3::splat(1e6);
+    let shifted = Frame::of((offset - reach, offset + reach), DVec3::splat(sixteenth));
+    assert_eq!(shifted.shift, offset);
+    let beyond = Frame::of(
+        (offset - reach - 1.0, offset + reach),
+        DVec3::splat(sixteenth),
+    );
+    assert_eq!(beyond.shift, DVec3::ZERO);
 }
 
 /// Regression: a ray direction component of −0.0 (the centre column of an odd-width image, or a

@@ -8,6 +8,41 @@ use obvhs::ray::Ray;
 /// `0 · ∞` (NaN) for axis-parallel rays.
 const MIN_DIRECTION: f32 = 1e-20;
 
+/// The coordinates a BLAS's `f32` tests run in: its vertices are stored as `v − shift`, which is
+/// exact ([`Frame::of`]), and its centre (the middle of its bounds) is given in them.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Frame {
+    /// The frame's origin in instance space.
+    pub shift: DVec3,
+    /// The middle of the mesh's bounds, in the frame's coordinates.
+    pub centre: DVec3,
+}
+
+impl Frame {
+    /// The frame of a mesh whose vertex coordinates span `(lo, hi)` (`f32` values, in `f64`) and
+    /// lie on the grids `grid` (per axis, a power of two dividing every coordinate). Per axis, the
+    /// shift is the middle of the span rounded to the grid, when every coordinate minus it is at
+    /// most 2²⁴ grid steps (then `f32(v − shift) = v − shift` exactly: a multiple of the grid with
+    /// at most 24 significant bits), else 0. A mesh far from the origin then keeps the `f32`
+    /// precision of its own size for any ray, not that of its distance from the origin.
+    pub fn of((lo, hi): (DVec3, DVec3), grid: DVec3) -> Self {
+        let middle = (lo + hi) / 2.0;
+        let shift = DVec3::from_array(std::array::from_fn(|k| {
+            let shift = (middle[k] / grid[k]).round() * grid[k];
+            let reach = (hi[k] - shift).max(shift - lo[k]);
+            if reach <= grid[k] * f64::from(1u32 << 24) {
+                shift
+            } else {
+                0.0
+            }
+        }));
+        Self {
+            shift,
+            centre: middle - shift,
+        }
+    }
+}
+
 /// A ray prepared for one space: obvhs's box-test form plus Woop's shear, as dot-product rows.
 #[derive(Clone, Copy, Debug)]
 pub struct PreparedRay {
@@ -25,7 +60,8 @@ pub struct PreparedRay {
     shear_y: Vec3A,
     /// `Sz·e_kz`.
     scale_z: Vec3A,
-    /// The ray in double precision, for the hit distance of [`PreparedRay::precise_t`].
+    /// The ray in double precision, for the hit distance of [`PreparedRay::precise_t`] (its origin
+    /// in the frame's coordinates).
     origin: DVec3,
     direction: DVec3,
 }
@@ -49,15 +85,22 @@ fn axis(k: usize) -> Vec3A {
 impl PreparedRay {
     /// The ray from `origin64` along `direction64`, whose hits nearer than `near` are ignored.
     pub fn new(origin64: DVec3, direction64: DVec3, near: f32) -> Self {
-        Self::towards(origin64, direction64, near, origin64)
+        let frame = Frame {
+            shift: DVec3::ZERO,
+            centre: origin64,
+        };
+        Self::towards(origin64, direction64, near, &frame)
     }
 
-    /// [`PreparedRay::new`], with the `f32` tests done from the point of the ray nearest `centre`
-    /// (the middle of the geometry to be tested): a mesh 10⁻⁴ across seen from 10³ away keeps the
-    /// `f32` precision of its own size, not that of its distance.
+    /// [`PreparedRay::new`] in the coordinates of `frame`, with the `f32` tests done from the point
+    /// of the ray nearest the frame's centre (the middle of the geometry to be tested): a mesh
+    /// 10⁻⁴ across seen from 10³ away keeps the `f32` precision of its own size, not that of its
+    /// distance, and so does one 10² across at 10⁶ from the origin (the `f32` origin is rounded
+    /// at the size of the mesh, near the frame's origin, so it stays on the ray's line).
     #[inline(always)]
-    pub fn towards(origin64: DVec3, direction64: DVec3, near: f32, centre: DVec3) -> Self {
-        let along = (centre - origin64).dot(direction64) / direction64.length_squared();
+    pub fn towards(origin64: DVec3, direction64: DVec3, near: f32, frame: &Frame) -> Self {
+        let origin64 = origin64 - frame.shift;
+        let along = (frame.centre - origin64).dot(direction64) / direction64.length_squared();
         // Rounded to f32 first, so that the offset the f32 parameters are shifted by is exact.
         let offset = if along.is_finite() {
             f64::from(along as f32)
@@ -104,8 +147,8 @@ impl PreparedRay {
         }
     }
 
-    /// The ray parameter of the hit on the plane through `vertex` with normal `normal`,
-    /// `n·(v₀ − o) / n·d`, in `f64` from the `f64` ray: the watertight test decides *whether* and
+    /// The ray parameter of the hit on the plane through `vertex` (in the frame's coordinates)
+    /// with normal `normal`, `n·(v₀ − o) / n·d`, in `f64` from the `f64` ray: the watertight test decides *whether* and
     /// *which* triangle is hit, this gives *where* to ~1e-15 rather than to the ~1e-7/cos(incidence)
     /// of its `f32` arithmetic.
     #[inline(always)]
