@@ -1,7 +1,8 @@
 //! Memory budget: what a command will need, estimated from the resolution and the triangle counts
 //! before the big allocations, and the limit it is checked against.
 
-use crate::scene::Scene;
+use crate::scene::{Key, Scene, Texture};
+use std::collections::HashSet;
 use std::fmt;
 
 const GIB: f64 = (1u64 << 30) as f64;
@@ -63,9 +64,17 @@ pub fn bytes_from_gib(gib: f64) -> u64 {
     (gib * GIB) as u64
 }
 
-/// What rendering `scene` with `paths` needs at most: the loaded meshes, each path's working set,
-/// and one film per path plus one for a comparison's difference image.
+/// What rendering `scene` with `paths` needs at most: the loaded meshes, textures and key frames,
+/// each path's working set, and one film of the whole frame per path plus one for a comparison's
+/// difference image.
 pub fn estimate(scene: &Scene, paths: Paths) -> Estimate {
+    let pixels = u64::from(scene.camera.width) * u64::from(scene.camera.height);
+    estimate_window(scene, paths, pixels)
+}
+
+/// [`estimate`] for films of `pixels` each: those of a `--crop` or `--tile` window, not the
+/// frame's.
+pub fn estimate_window(scene: &Scene, paths: Paths, pixels: u64) -> Estimate {
     let mesh_triangles: u64 = scene.meshes.iter().map(|m| m.triangles.len() as u64).sum();
     let meshes: u64 = scene
         .meshes
@@ -74,7 +83,6 @@ pub fn estimate(scene: &Scene, paths: Paths) -> Estimate {
         .sum();
     let instanced = scene.instanced_triangle_count() as u64;
     let instances = scene.instances.len() as u64;
-    let pixels = u64::from(scene.camera.width) * u64::from(scene.camera.height);
     // One film per path; comparing two adds the difference image.
     let films = match (paths.ray_trace, paths.rasterize) {
         (true, true) => 3,
@@ -86,6 +94,8 @@ pub fn estimate(scene: &Scene, paths: Paths) -> Estimate {
     Estimate {
         parts: vec![
             ("meshes", meshes),
+            ("textures", texture_bytes(scene)),
+            ("animation", animation_bytes(scene)),
             ("BVH", if paths.ray_trace { bvh } else { 0 }),
             (
                 "raster triangles",
@@ -98,6 +108,22 @@ pub fn estimate(scene: &Scene, paths: Paths) -> Estimate {
             ("images", pixels * FILM_BYTES_PER_PIXEL * films),
         ],
     }
+}
+
+/// The texels of every texture the meshes' materials show, each once (clones share their texels).
+fn texture_bytes(scene: &Scene) -> u64 {
+    let mut seen = HashSet::new();
+    (scene.meshes.iter())
+        .flat_map(|mesh| &mesh.surface.materials)
+        .filter_map(|material| material.diffuse_texture.as_deref())
+        .filter(|texture| seen.insert(texture.texels().as_ptr()))
+        .map(Texture::bytes)
+        .sum()
+}
+
+/// The key frames of the camera's and the instances' tracks.
+fn animation_bytes(scene: &Scene) -> u64 {
+    (scene.animation.key_count() * std::mem::size_of::<Key>()) as u64
 }
 
 /// The default limit: three quarters of the machine's physical memory (`MemTotal` in

@@ -3,6 +3,7 @@
 
 use super::{milliseconds, usage};
 use crate::accel::BvhQuality;
+use crate::film::Tile;
 use crate::memory;
 use crate::scene::{LoadBudget, Scene, MAX_IMAGE_SIDE, MAX_SAMPLES_PER_PIXEL};
 use anyhow::{Context, Result};
@@ -144,9 +145,14 @@ pub(super) fn set_threads(threads: Option<u16>) -> Result<()> {
 }
 
 /// Loads the scene (or the default one), prints its warnings, applies the size flags and the
-/// thread count, and checks that running `paths` on it fits the memory limit. Returns the scene,
-/// the load time in ms and the memory estimate in bytes.
-pub(super) fn load(input: &SceneArgs, paths: memory::Paths) -> Result<(Scene, f64, u64)> {
+/// thread count, and checks that running `paths` on it fits the memory limit, with films of the
+/// pixels that `window` (given the image's width and height) asks for, else of the whole image.
+/// Returns the scene, the load time in ms, the memory estimate in bytes and the window.
+pub(super) fn load(
+    input: &SceneArgs,
+    paths: memory::Paths,
+    window: impl FnOnce(u32, u32) -> Result<Option<Tile>>,
+) -> Result<(Scene, f64, u64, Option<Tile>)> {
     set_threads(input.threads)?;
     let start = Instant::now();
     let limit = input
@@ -179,7 +185,10 @@ pub(super) fn load(input: &SceneArgs, paths: memory::Paths) -> Result<(Scene, f6
     if let Some(spp) = input.spp {
         scene.lighting.samples_per_pixel = spp;
     }
-    let estimate = memory::estimate(&scene, paths);
+    let window = window(scene.camera.width, scene.camera.height)?;
+    let full = Tile::full(scene.camera.width, scene.camera.height);
+    let pixels = window.unwrap_or(full).pixel_count() as u64;
+    let estimate = memory::estimate_window(&scene, paths, pixels);
     memory::check(&estimate, limit).map_err(|message| {
         let file = input
             .scene
@@ -189,5 +198,5 @@ pub(super) fn load(input: &SceneArgs, paths: memory::Paths) -> Result<(Scene, f6
             });
         anyhow::anyhow!("{file}: {message}")
     })?;
-    Ok((scene, milliseconds(start), estimate.total()))
+    Ok((scene, milliseconds(start), estimate.total(), window))
 }

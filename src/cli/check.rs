@@ -52,7 +52,7 @@ pub(super) fn run_check(args: &CheckArgs) -> Result<()> {
         ray_trace: true,
         rasterize: true,
     };
-    let (mut scene, ..) = load(&args.input, both)?;
+    let (mut scene, ..) = load(&args.input, both, |_, _| Ok(None))?;
     check_no_clash(&outputs, &scene)?;
     // Only depths are compared: the lights and samples of colour would be wasted work.
     scene.lighting = Lighting::default();

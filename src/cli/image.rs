@@ -351,7 +351,8 @@ pub(super) fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
         ray_trace: method == Method::RayTrace,
         rasterize: method == Method::Rasterize,
     };
-    let (mut scene, load_ms, memory_estimate) = load(&args.input, paths)?;
+    let window = |width, height| image_window(args, width, height);
+    let (mut scene, load_ms, memory_estimate, window) = load(&args.input, paths, window)?;
     check_no_clash(&outputs.files(args.frames), &scene)?;
     if !computed.has_color() {
         // Lights and samples only change colour: without it they would be wasted work.
@@ -364,7 +365,6 @@ pub(super) fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
         );
     }
     let (width, height) = (scene.camera.width, scene.camera.height);
-    let window = image_window(args, width, height)?;
     let image = ImageJob {
         args,
         method,

@@ -57,6 +57,11 @@ impl Track {
         self.keys.iter().map(|k| k.position)
     }
 
+    /// How many keys the track has.
+    pub fn key_count(&self) -> usize {
+        self.keys.len()
+    }
+
     /// The first and last key frames.
     pub fn frames(&self) -> (f64, f64) {
         (self.keys[0].frame, self.keys[self.keys.len() - 1].frame)
@@ -79,6 +84,16 @@ impl Animation {
     /// Whether nothing moves.
     pub fn is_empty(&self) -> bool {
         self.camera.is_none() && self.instances.is_empty()
+    }
+
+    /// How many keys all the tracks have together.
+    pub fn key_count(&self) -> usize {
+        let instances = self.instances.iter().map(|(_, track)| track.key_count());
+        self.camera
+            .iter()
+            .map(Track::key_count)
+            .chain(instances)
+            .sum()
     }
 
     /// The frames from the earliest key to the latest, or `None` for a still scene.
@@ -142,6 +157,7 @@ mod tests {
             instances: vec![(3, track())],
         };
         assert_eq!(animation.frames(), Some((0.0, 30.0)));
+        assert_eq!(animation.key_count(), 2 + 3);
         assert_eq!(Animation::default().frames(), None);
     }
 

@@ -3,10 +3,11 @@
 //! punctual lights and node animation. Every index and byte range the crate would trust is checked
 //! first, so that a damaged file is an error naming its glTF path, never a panic.
 
+use super::budget::{bytes_of, mesh_bytes};
 use super::material::{Texture, Wrap};
 use super::{
-    framing_camera, world_bounds, Animation, InputFile, Instance, Key, Material, Mesh, Scene,
-    SceneError, Track, MAX_COORDINATE,
+    framing_camera, world_bounds, Animation, InputFile, Instance, Key, LoadBudget, Material, Mesh,
+    Scene, SceneError, Track, MAX_COORDINATE,
 };
 use super::{Light, Lighting};
 use crate::camera::Camera;
@@ -15,6 +16,7 @@ use crate::transform::InstanceTransform;
 use glam::{DMat3, DQuat, DVec3, Vec2, Vec3};
 use gltf::json;
 use std::collections::HashMap;
+use std::ops::Range;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -102,29 +104,52 @@ fn error(file: &Path, path: impl Into<String>, message: impl Into<String>) -> Sc
 
 /// Loads `path` as a whole scene: its meshes placed by its default scene's nodes, looked at through
 /// the chosen camera (or framed when it has none), at `size` (or 640 wide and as high as the
-/// camera's aspect ratio asks).
-pub fn load(path: &Path, options: &GltfOptions) -> Result<Scene, SceneError> {
+/// camera's aspect ratio asks). What it allocates that grows with the file (buffers, textures,
+/// meshes, key frames) is reserved from `budget` before it is allocated, and refused there naming
+/// the field that asks for it.
+pub fn load(
+    path: &Path,
+    options: &GltfOptions,
+    budget: &mut LoadBudget,
+) -> Result<Scene, SceneError> {
     let (choice, size) = (&options.camera, None::<(u32, u32)>);
-    let bytes = std::fs::read(path)
-        .map_err(|e| error(path, "file", format!("cannot read the glTF file: {e}")))?;
-    let (root, blob) = parse(path, &bytes)?;
+    let (root, blob) = {
+        let bytes = std::fs::read(path)
+            .map_err(|e| error(path, "file", format!("cannot read the glTF file: {e}")))?;
+        parse(path, &bytes)?
+    };
     check_indices(path, &root)?;
-    let document = gltf::Document::from_json(root.clone())
-        .map_err(|e| error(path, "file", format!("not a valid glTF 2.0 document: {e}")))?;
+    let mut root = gltf::Document::from_json(root)
+        .map_err(|e| error(path, "file", format!("not a valid glTF 2.0 document: {e}")))?
+        .into_json();
     let base = path.parent().unwrap_or(Path::new("."));
     let mut inputs = vec![InputFile::new(path, "the scene (glTF)")];
-    let buffers = buffers(path, &root, base, blob, &mut inputs)?;
-    check_accessors(path, &root, &buffers)?;
+    let buffers = buffers(path, &mut root, base, blob, &mut inputs, budget)?;
+    // Validated above: only the buffer views' offsets have moved, to where their bytes now are.
+    let document = gltf::Document::from_json_without_validation(root);
+    let root = document.as_json();
+    check_accessors(path, root)?;
     let mut warnings = Vec::new();
-    let textures = base_color_textures(path, &root, &buffers, base, &mut inputs)?;
+    let textures = base_color_textures(path, root, &buffers.bytes, base, &mut inputs, budget)?;
     let materials: Vec<Material> = (document.materials())
         .zip(&textures)
         .map(|(m, texture)| material(&m, texture))
         .collect();
     let meshes = (document.meshes())
-        .map(|m| mesh(path, &m, &buffers, &materials, &textures, &mut warnings))
+        .map(|m| {
+            mesh(
+                path,
+                &m,
+                &buffers.bytes,
+                &materials,
+                &textures,
+                &mut warnings,
+                budget,
+            )
+        })
         .collect::<Result<Vec<_>, _>>()?;
-    let channels = channels(path, &document, &buffers, &mut warnings)?;
+    let (channels, channel_bytes) =
+        channels(path, &document, &buffers.bytes, &mut warnings, budget)?;
     let mut walk = Walk {
         file: path,
         instances: Vec::new(),
@@ -157,7 +182,7 @@ pub fn load(path: &Path, options: &GltfOptions) -> Result<Scene, SceneError> {
     };
     let mut animation = Animation::default();
     for (i, node_path) in instance_paths.iter().enumerate() {
-        if let Some(track) = animator.track(node_path)? {
+        if let Some(track) = animator.track(node_path, budget)? {
             animation.instances.push((i, track));
         }
     }
@@ -168,7 +193,7 @@ pub fn load(path: &Path, options: &GltfOptions) -> Result<Scene, SceneError> {
     let chosen = choose_camera(path, &document, &cameras, choice)?;
     let (camera, framed_bounds) = match chosen {
         Some((placement, yfov, aspect, node_path)) => {
-            animation.camera = animator.track(&node_path)?;
+            animation.camera = animator.track(&node_path, budget)?;
             let (width, height) = size.unwrap_or_else(|| {
                 let aspect = aspect.filter(|a| *a > 0.0).unwrap_or(4.0 / 3.0);
                 (
@@ -207,6 +232,7 @@ pub fn load(path: &Path, options: &GltfOptions) -> Result<Scene, SceneError> {
     if !scene.animation.is_empty() {
         scene.set_frame(0.0);
     }
+    budget.release(buffers.read + channel_bytes);
     Ok(scene)
 }
 
@@ -243,16 +269,19 @@ struct NodeChannels {
 }
 
 /// Every node's translation and rotation channels, by node index (scale and weights channels and
-/// CUBICSPLINE interpolation are warned about and left out).
+/// CUBICSPLINE interpolation are warned about and left out), and the bytes reserved for them
+/// (each channel's key times and values, before they are read).
 fn channels(
     file: &Path,
     document: &gltf::Document,
     buffers: &[Vec<u8>],
     warnings: &mut Vec<String>,
-) -> Result<HashMap<usize, NodeChannels>, SceneError> {
+    budget: &mut LoadBudget,
+) -> Result<(HashMap<usize, NodeChannels>, u64), SceneError> {
     use gltf::animation::util::ReadOutputs;
     use gltf::animation::Interpolation;
     let mut nodes: HashMap<usize, NodeChannels> = HashMap::new();
+    let mut reserved = 0;
     for animation in document.animations() {
         for channel in animation.channels() {
             let at = format!(
@@ -268,6 +297,7 @@ fn channels(
                 ));
                 continue;
             }
+            reserved += reserve_channel(file, &at, &channel, budget)?;
             let reader = channel.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
             let no_data = |what: &str| error(file, format!("{at}.sampler.{what}"), "has no data");
             let times: Vec<f64> = (reader.read_inputs().ok_or_else(|| no_data("input"))?)
@@ -301,12 +331,20 @@ fn channels(
                     node.translation = Some(Sampler { times, values, step });
                 }
                 ReadOutputs::Rotations(values) => {
-                    let values = (values.into_f32())
-                        .map(|q| Quaternion::from_xyzw(q.map(f64::from)).normalized())
-                        .collect::<Option<Vec<_>>>()
-                        .ok_or_else(|| bad_value("holds a zero or non-finite rotation"))?;
-                    counted(values.len())?;
-                    node.rotation = Some(Sampler { times, values, step });
+                    let values = values.into_f32();
+                    let mut rotations = Vec::with_capacity(values.len());
+                    for q in values {
+                        let q = Quaternion::from_xyzw(q.map(f64::from)).normalized();
+                        rotations.push(
+                            q.ok_or_else(|| bad_value("holds a zero or non-finite rotation"))?,
+                        );
+                    }
+                    counted(rotations.len())?;
+                    node.rotation = Some(Sampler {
+                        times,
+                        values: rotations,
+                        step,
+                    });
                 }
                 _ => warnings.push(format!(
                     "{}: {at}: only translation and rotation are animated; this channel is left out",
@@ -315,7 +353,31 @@ fn channels(
             }
         }
     }
-    Ok(nodes)
+    Ok((nodes, reserved))
+}
+
+/// Reserves what reading `channel` (at `at`) takes, from its accessors' counts: its key times
+/// and, for a translation or a rotation, its values. Returns the bytes reserved.
+fn reserve_channel(
+    file: &Path,
+    at: &str,
+    channel: &gltf::animation::Channel,
+    budget: &mut LoadBudget,
+) -> Result<u64, SceneError> {
+    use gltf::animation::Property;
+    use std::mem::size_of;
+    let value = match channel.target().property() {
+        Property::Translation => size_of::<DVec3>(),
+        Property::Rotation => size_of::<Quaternion>(),
+        _ => 0,
+    };
+    let sampler = channel.sampler();
+    let (keys, values) = (sampler.input().count(), sampler.output().count());
+    let bytes = (keys.saturating_mul(size_of::<f64>()) as u64)
+        .saturating_add(values.saturating_mul(value) as u64);
+    let what = format!("reading its {keys} key times and {values} values");
+    budget.reserve(file, at, &what, bytes)?;
+    Ok(bytes)
 }
 
 /// The most keys one track may have (a STEP channel is sampled at every frame).
@@ -336,38 +398,32 @@ impl Animator<'_> {
     /// each the world pose composed there; `None` if nothing on the path moves. At those times
     /// the pose is exactly the file's; between them the track interpolates the composed poses,
     /// which is the file's too when one node moves and nothing below it is offset.
-    fn track(&self, path: &[usize]) -> Result<Option<Track>, SceneError> {
+    fn track(&self, path: &[usize], budget: &mut LoadBudget) -> Result<Option<Track>, SceneError> {
         let animated: Vec<&NodeChannels> =
             path.iter().filter_map(|n| self.channels.get(n)).collect();
         if animated.is_empty() {
             return Ok(None);
         }
-        let samplers = animated.iter().flat_map(|c| {
-            let t = c.translation.as_ref().map(|s| (&s.times, s.step));
-            let r = c.rotation.as_ref().map(|s| (&s.times, s.step));
-            t.into_iter().chain(r)
-        });
-        let mut times = Vec::new();
-        let mut steps = false;
-        for (key_times, step) in samplers {
+        let samplers: Vec<(&[f64], bool)> = (animated.iter())
+            .flat_map(|c| {
+                let t = c.translation.as_ref().map(|s| (&s.times[..], s.step));
+                let r = c.rotation.as_ref().map(|s| (&s.times[..], s.step));
+                t.into_iter().chain(r)
+            })
+            .collect();
+        let frames = self.step_frames(&samplers)?;
+        let count = samplers.iter().map(|(times, _)| times.len()).sum::<usize>()
+            + frames.clone().map_or(0, Iterator::count);
+        // The key times gathered, then a key for each distinct one.
+        let bytes = (count * (std::mem::size_of::<f64>() + std::mem::size_of::<Key>())) as u64;
+        let object = &self.nodes[*path.last().expect("a path to the object")];
+        let what = format!("its animation track of up to {count} keys");
+        budget.reserve(self.file, node_path(object), &what, bytes)?;
+        let mut times = Vec::with_capacity(count);
+        for (key_times, _) in &samplers {
             times.extend_from_slice(key_times);
-            steps |= step;
         }
-        if steps {
-            let (first, last) = (times.iter())
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| {
-                    (a.min(t), b.max(t))
-                });
-            let frames = ((first * self.fps).ceil() as i64)..=((last * self.fps).floor() as i64);
-            if frames.clone().count() > MAX_KEYS {
-                return Err(error(
-                    self.file,
-                    "animations",
-                    format!("a STEP animation over more than {MAX_KEYS} frames"),
-                ));
-            }
-            times.extend(frames.map(|f| f as f64 / self.fps));
-        }
+        times.extend(frames.into_iter().flatten().map(|f| f as f64 / self.fps));
         times.sort_by(f64::total_cmp);
         times.dedup();
         if times.len() > MAX_KEYS {
@@ -377,17 +433,42 @@ impl Animator<'_> {
                 format!("more than {MAX_KEYS} keys for one object"),
             ));
         }
-        let keys = (times.iter())
-            .map(|&time| {
-                let placement = self.placement_at(path, time)?;
-                Ok(Key {
-                    frame: time * self.fps,
-                    position: placement.translation,
-                    rotation: placement.rotation,
-                })
-            })
-            .collect::<Result<Vec<_>, SceneError>>()?;
+        let mut keys = Vec::with_capacity(times.len());
+        for &time in &times {
+            let placement = self.placement_at(path, time)?;
+            keys.push(Key {
+                frame: time * self.fps,
+                position: placement.translation,
+                rotation: placement.rotation,
+            });
+        }
+        budget.release(bytes - bytes_of(&keys, keys.len() as u64));
         Ok(Track::new(keys))
+    }
+
+    /// The whole frames from the first key time of `samplers` (key times, each strictly
+    /// increasing, and whether it steps) to the last, at which a STEP sampler among them is
+    /// keyed; `None` if none steps.
+    fn step_frames(
+        &self,
+        samplers: &[(&[f64], bool)],
+    ) -> Result<Option<std::ops::RangeInclusive<i64>>, SceneError> {
+        if !samplers.iter().any(|&(_, step)| step) {
+            return Ok(None);
+        }
+        let (first, last) = (samplers.iter())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (times, _)| {
+                (a.min(times[0]), b.max(times[times.len() - 1]))
+            });
+        let frames = ((first * self.fps).ceil() as i64)..=((last * self.fps).floor() as i64);
+        if frames.clone().count() > MAX_KEYS {
+            return Err(error(
+                self.file,
+                "animations",
+                format!("a STEP animation over more than {MAX_KEYS} frames"),
+            ));
+        }
+        Ok(Some(frames))
     }
 
     /// The world placement of the end of `path` at `time` seconds.
@@ -614,56 +695,198 @@ fn unknown_extensions(root: &json::Root) -> Vec<String> {
         .collect()
 }
 
-/// The buffers' bytes: the GLB chunk, embedded `data:` URIs or files beside the scene.
+/// The buffers' bytes, and how many of them were read from files (reserved until they are
+/// dropped, at the end of loading).
+struct Buffers {
+    bytes: Vec<Vec<u8>>,
+    read: u64,
+}
+
+/// The buffers' bytes: the GLB chunk and embedded `data:` URIs whole (they are in memory already),
+/// and of a file beside the scene only the bytes that the buffer views an accessor or an image
+/// names cover, each run of overlapping views read once (reserved first, naming `buffers[i]`)
+/// and the runs packed one after another, those views' offsets in `root` moved to match. Every
+/// view is first checked to lie inside its buffer.
 fn buffers(
     path: &Path,
-    root: &json::Root,
+    root: &mut json::Root,
     base: &Path,
     mut blob: Option<Vec<u8>>,
     inputs: &mut Vec<InputFile>,
-) -> Result<Vec<Vec<u8>>, SceneError> {
-    let mut out = Vec::new();
-    for (b, buffer) in root.buffers.iter().enumerate() {
+    budget: &mut LoadBudget,
+) -> Result<Buffers, SceneError> {
+    let named = named_views(root);
+    let mut out = Buffers {
+        bytes: Vec::new(),
+        read: 0,
+    };
+    for b in 0..root.buffers.len() {
         let at = format!("buffers[{b}]");
-        let bytes = match buffer.uri.as_deref() {
-            None => blob.take().ok_or_else(|| {
+        let source = match root.buffers[b].uri.as_deref() {
+            None => Source::Bytes(blob.take().ok_or_else(|| {
                 error(path, &at, "has no uri and the file has no GLB binary chunk")
-            })?,
+            })?),
             Some(uri) => {
                 let role = format!("buffer {b} of the glTF");
-                uri_bytes(path, &format!("{at}.uri"), uri, base, inputs, role)?
+                uri_source(path, &format!("{at}.uri"), uri, base, inputs, role)?
             }
         };
-        let length = buffer.byte_length.0 as usize;
-        if bytes.len() < length {
+        let held = match &source {
+            Source::Bytes(bytes) => bytes.len() as u64,
+            Source::File(file) => super::file_len(file),
+        };
+        let length = root.buffers[b].byte_length.0;
+        if held < length {
             return Err(error(
                 path,
                 format!("{at}.byteLength"),
-                format!(
-                    "is {length}, but the buffer holds only {} bytes",
-                    bytes.len()
-                ),
+                format!("is {length}, but the buffer holds only {held} bytes"),
             ));
         }
-        out.push(bytes);
+        check_views(path, root, b, held)?;
+        let bytes = match source {
+            Source::Bytes(bytes) => bytes,
+            Source::File(file) => {
+                let runs = view_runs(root, b, &named);
+                let total: u64 = runs.iter().map(|r| r.end - r.start).sum();
+                let what = format!("reading the {total} bytes of it that its buffer views cover");
+                budget.reserve(path, &at, &what, total)?;
+                out.read += total;
+                let bytes = read_runs(path, &format!("{at}.uri"), &file, &runs, total)?;
+                move_views(root, b, &named, &runs);
+                bytes
+            }
+        };
+        out.bytes.push(bytes);
     }
     Ok(out)
 }
 
-/// The bytes a buffer's or an image's `uri` names: an embedded base64 `data:` URI, or a file
-/// relative to the scene (percent-decoded), which becomes one of the run's inputs as `role`.
-fn uri_bytes(
+/// Whether each buffer view is named by an accessor or an image (the others are never read).
+fn named_views(root: &json::Root) -> Vec<bool> {
+    let mut named = vec![false; root.buffer_views.len()];
+    let accessors = root.accessors.iter().filter_map(|a| a.buffer_view);
+    let images = root.images.iter().filter_map(|i| i.buffer_view);
+    for view in accessors.chain(images) {
+        named[view.value()] = true;
+    }
+    named
+}
+
+/// Checks that every view of buffer `b` lies inside its `held` bytes.
+fn check_views(path: &Path, root: &json::Root, b: usize, held: u64) -> Result<(), SceneError> {
+    for (v, view) in root.buffer_views.iter().enumerate() {
+        let end = view_range(view).end;
+        if view.buffer.value() == b && end > held {
+            return Err(error(
+                path,
+                format!("bufferViews[{v}]"),
+                format!("runs to byte {end}, past the end of its buffer ({held} bytes)"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The bytes of its buffer that `view` covers.
+fn view_range(view: &json::buffer::View) -> Range<u64> {
+    let start = view.byte_offset.map_or(0, |o| o.0);
+    start..start.saturating_add(view.byte_length.0)
+}
+
+/// The byte ranges of buffer `b` that its `named` views cover, overlapping or touching ones
+/// merged, in order.
+fn view_runs(root: &json::Root, b: usize, named: &[bool]) -> Vec<Range<u64>> {
+    let mut ranges: Vec<Range<u64>> = (root.buffer_views.iter().enumerate())
+        .filter(|&(v, view)| named[v] && view.buffer.value() == b)
+        .map(|(_, view)| view_range(view))
+        .collect();
+    ranges.sort_by_key(|r| r.start);
+    let mut runs: Vec<Range<u64>> = Vec::new();
+    for range in ranges {
+        match runs.last_mut() {
+            Some(last) if range.start <= last.end => last.end = last.end.max(range.end),
+            _ => runs.push(range),
+        }
+    }
+    runs
+}
+
+/// The `runs` of `file` (`total` bytes), one after another.
+fn read_runs(
+    path: &Path,
+    at: &str,
+    file: &Path,
+    runs: &[Range<u64>],
+    total: u64,
+) -> Result<Vec<u8>, SceneError> {
+    use std::io::{Read, Seek, SeekFrom};
+    let failed = |e: std::io::Error| {
+        error(
+            path,
+            at,
+            format!("cannot read the buffer file {}: {e}", file.display()),
+        )
+    };
+    let mut bytes = vec![0; total as usize];
+    let mut reader = std::fs::File::open(file).map_err(failed)?;
+    let mut packed = 0;
+    for run in runs {
+        let length = (run.end - run.start) as usize;
+        reader.seek(SeekFrom::Start(run.start)).map_err(failed)?;
+        (reader.read_exact(&mut bytes[packed..packed + length])).map_err(failed)?;
+        packed += length;
+    }
+    Ok(bytes)
+}
+
+/// Moves the offset of each `named` view of buffer `b` to where its bytes are once `runs` are
+/// packed one after another.
+fn move_views(root: &mut json::Root, b: usize, named: &[bool], runs: &[Range<u64>]) {
+    let packed_starts: Vec<u64> = (runs.iter())
+        .scan(0, |packed, run| {
+            let start = *packed;
+            *packed += run.end - run.start;
+            Some(start)
+        })
+        .collect();
+    for (v, view) in root.buffer_views.iter_mut().enumerate() {
+        if !named[v] || view.buffer.value() != b {
+            continue;
+        }
+        let start = view_range(view).start;
+        // The last run starting at or before the view's start holds it (runs are disjoint).
+        let k = runs.partition_point(|run| run.start <= start) - 1;
+        view.byte_offset = Some(json::validation::USize64(
+            packed_starts[k] + (start - runs[k].start),
+        ));
+    }
+}
+
+/// Where a buffer's or an image's bytes are: in memory (the GLB chunk, an embedded `data:` URI),
+/// or in a file beside the scene.
+enum Source {
+    Bytes(Vec<u8>),
+    File(std::path::PathBuf),
+}
+
+/// What a buffer's or an image's `uri` names: an embedded base64 `data:` URI (decoded), or a
+/// file relative to the scene (percent-decoded, checked to be a regular file), which becomes one
+/// of the run's inputs as `role`.
+fn uri_source(
     path: &Path,
     at: &str,
     uri: &str,
     base: &Path,
     inputs: &mut Vec<InputFile>,
     role: String,
-) -> Result<Vec<u8>, SceneError> {
+) -> Result<Source, SceneError> {
     if uri.starts_with("data:") {
         let data = (uri.split_once(";base64,").map(|(_, d)| d))
             .ok_or_else(|| error(path, at, "a data URI that is not base64"))?;
-        return base64::decode(data).map_err(|e| error(path, at, format!("bad base64: {e}")));
+        let bytes =
+            base64::decode(data).map_err(|e| error(path, at, format!("bad base64: {e}")))?;
+        return Ok(Source::Bytes(bytes));
     }
     let decoded =
         urlencoding::decode(uri).map_err(|e| error(path, at, format!("not a valid URI: {e}")))?;
@@ -675,15 +898,8 @@ fn uri_bytes(
             format!("the {role}, {}, {problem}", file.display()),
         ));
     }
-    let bytes = std::fs::read(&file).map_err(|e| {
-        error(
-            path,
-            at,
-            format!("cannot read the {role}, {}: {e}", file.display()),
-        )
-    })?;
     inputs.push(InputFile::new(&file, role));
-    Ok(bytes)
+    Ok(Source::File(file))
 }
 
 /// A material's base colour texture, wrapped by its texture's sampler, and the `TEXCOORD_n` set
@@ -703,6 +919,7 @@ fn base_color_textures(
     buffers: &[Vec<u8>],
     base: &Path,
     inputs: &mut Vec<InputFile>,
+    budget: &mut LoadBudget,
 ) -> Result<Vec<Option<BaseColorTexture>>, SceneError> {
     let mut images: HashMap<usize, Texture> = HashMap::new();
     let mut out = Vec::new();
@@ -714,7 +931,9 @@ fn base_color_textures(
         let texture = &root.textures[info.index.value()];
         let image = texture.source.value();
         if let std::collections::hash_map::Entry::Vacant(entry) = images.entry(image) {
-            entry.insert(decode_image(path, root, image, buffers, base, inputs)?);
+            entry.insert(decode_image(
+                path, root, image, buffers, base, inputs, budget,
+            )?);
         }
         let [u, v] = match &texture.sampler {
             Some(sampler) => sampler_wrap(path, root, sampler.value())?,
@@ -728,7 +947,8 @@ fn base_color_textures(
     Ok(out)
 }
 
-/// `images[i]` decoded, from its buffer view or its `uri`.
+/// `images[i]` decoded, from its buffer view or its `uri`, within what `budget` leaves (an image
+/// file's bytes are reserved while it is decoded, and the texels kept).
 fn decode_image(
     path: &Path,
     root: &json::Root,
@@ -736,23 +956,44 @@ fn decode_image(
     buffers: &[Vec<u8>],
     base: &Path,
     inputs: &mut Vec<InputFile>,
+    budget: &mut LoadBudget,
 ) -> Result<Texture, SceneError> {
     let at = format!("images[{i}]");
     let image = &root.images[i];
-    let bytes = match (&image.buffer_view, image.uri.as_deref()) {
+    let decode = |bytes: &[u8], budget: &LoadBudget| {
+        Texture::decode(bytes, budget.remaining())
+            .map_err(|e| error(path, &at, format!("cannot decode the image: {e}")))
+    };
+    let texture = match (&image.buffer_view, image.uri.as_deref()) {
         (Some(view), _) => {
             // In range: checked with the accessors' views.
             let view = &root.buffer_views[view.value()];
-            let start = view.byte_offset.map_or(0, |o| o.0) as usize;
-            buffers[view.buffer.value()][start..start + view.byte_length.0 as usize].to_vec()
+            let range = view_range(view);
+            let buffer = &buffers[view.buffer.value()];
+            decode(&buffer[range.start as usize..range.end as usize], budget)?
         }
         (None, Some(uri)) => {
             let role = format!("image {i} of the glTF");
-            uri_bytes(path, &format!("{at}.uri"), uri, base, inputs, role)?
+            let at_uri = format!("{at}.uri");
+            match uri_source(path, &at_uri, uri, base, inputs, role.clone())? {
+                Source::Bytes(bytes) => decode(&bytes, budget)?,
+                Source::File(file) => {
+                    let length = super::file_len(&file);
+                    budget.reserve(path, &at_uri, &format!("reading the {role}"), length)?;
+                    let bytes = std::fs::read(&file).map_err(|e| {
+                        let message = format!("cannot read the {role}, {}: {e}", file.display());
+                        error(path, &at_uri, message)
+                    })?;
+                    let texture = decode(&bytes, budget);
+                    budget.release(length);
+                    texture?
+                }
+            }
         }
         (None, None) => return Err(error(path, &at, "has neither a uri nor a bufferView")),
     };
-    Texture::decode(&bytes).map_err(|e| error(path, at, format!("cannot decode the image: {e}")))
+    budget.reserve(path, &at, "its texels", texture.bytes())?;
+    Ok(texture)
 }
 
 /// `samplers[k]`'s `wrapS` and `wrapT`.
@@ -857,21 +1098,11 @@ fn check_accessor_types(path: &Path, root: &json::Root) -> Result<(), SceneError
     Ok(())
 }
 
-/// Checks that every accessor's elements lie inside its view, and every view inside its buffer
-/// (the crate would return no data, or read past them).
-fn check_accessors(path: &Path, root: &json::Root, buffers: &[Vec<u8>]) -> Result<(), SceneError> {
+/// Checks that the accessors have the types they are read as, and that every accessor's elements
+/// lie inside its view (the crate would return no data, or read past them; [`buffers`] checks
+/// that every view lies inside its buffer).
+fn check_accessors(path: &Path, root: &json::Root) -> Result<(), SceneError> {
     check_accessor_types(path, root)?;
-    for (v, view) in root.buffer_views.iter().enumerate() {
-        let end = view.byte_offset.map_or(0, |o| o.0) + view.byte_length.0;
-        let buffer = buffers[view.buffer.value()].len() as u64;
-        if end > buffer {
-            return Err(error(
-                path,
-                format!("bufferViews[{v}]"),
-                format!("runs to byte {end}, past the end of its buffer ({buffer} bytes)"),
-            ));
-        }
-    }
     for (a, accessor) in root.accessors.iter().enumerate() {
         let Some(view_index) = &accessor.buffer_view else {
             continue;
@@ -890,10 +1121,11 @@ fn check_accessors(path: &Path, root: &json::Root, buffers: &[Vec<u8>]) -> Resul
         let stride = view.byte_stride.map_or(element, |s| s.0 as u64);
         let count = accessor.count.0;
         let start = accessor.byte_offset.map_or(0, |o| o.0);
-        let end = if count == 0 {
-            start
-        } else {
-            start + (count - 1) * stride + element
+        let end = match count.checked_sub(1) {
+            None => start,
+            Some(last) => (last.saturating_mul(stride))
+                .saturating_add(start)
+                .saturating_add(element),
         };
         if end > view.byte_length.0 {
             return Err(error(
@@ -911,7 +1143,8 @@ fn check_accessors(path: &Path, root: &json::Root, buffers: &[Vec<u8>]) -> Resul
 }
 
 /// One glTF mesh as one quatrace mesh: every triangle primitive (strips and fans triangulated), in
-/// the file's order of primitives and triangles; its triangle index is `id.primitive`.
+/// the file's order of primitives and triangles; its triangle index is `id.primitive`. What it
+/// takes is reserved first ([`reserve_primitives`]).
 fn mesh(
     path: &Path,
     source: &gltf::Mesh,
@@ -919,31 +1152,27 @@ fn mesh(
     materials: &[Material],
     textures: &[Option<BaseColorTexture>],
     warnings: &mut Vec<String>,
+    budget: &mut LoadBudget,
 ) -> Result<Mesh, SceneError> {
-    use gltf::mesh::Mode;
     let name = source
         .name()
         .map_or(format!("mesh {}", source.index()), str::to_string);
+    let (vertices, triangles, reading) = reserve_primitives(path, source, materials.len(), budget)?;
     let mut mesh = Mesh {
         name,
-        positions: Vec::new(),
-        triangles: Vec::new(),
+        positions: Vec::with_capacity(vertices),
+        triangles: Vec::with_capacity(triangles),
         color: Vec3::splat(0.8),
-        triangle_colors: Vec::new(),
+        triangle_colors: Vec::with_capacity(triangles),
         surface: Default::default(),
     };
+    mesh.surface.triangle_materials.reserve_exact(triangles);
     let (mut any_normals, mut any_uvs) = (false, false);
-    let (mut corner_normals, mut corner_uvs) = (Vec::new(), Vec::new());
+    let (mut corner_normals, mut corner_uvs) =
+        (Vec::with_capacity(triangles), Vec::with_capacity(triangles));
     for primitive in source.primitives() {
-        let at = format!(
-            "meshes[{}].primitives[{}]",
-            source.index(),
-            primitive.index()
-        );
-        if matches!(
-            primitive.mode(),
-            Mode::Points | Mode::Lines | Mode::LineLoop | Mode::LineStrip
-        ) {
+        let at = primitive_path(source, &primitive);
+        if !is_surface(primitive.mode()) {
             warnings.push(format!(
                 "{}: {at}: {:?} are not surfaces and are left out",
                 path.display(),
@@ -1016,7 +1245,72 @@ fn mesh(
         diffuse: Vec3::ONE,
         ..Material::default()
     });
+    budget.release(reading);
     Ok(mesh)
+}
+
+/// `meshes[m].primitives[p]`.
+fn primitive_path(mesh: &gltf::Mesh, primitive: &gltf::Primitive) -> String {
+    format!("meshes[{}].primitives[{}]", mesh.index(), primitive.index())
+}
+
+/// Whether primitives of `mode` are surfaces (triangles, strips or fans), which are read.
+fn is_surface(mode: gltf::mesh::Mode) -> bool {
+    use gltf::mesh::Mode;
+    matches!(
+        mode,
+        Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+    )
+}
+
+/// The triangles `indices` indices of a surface primitive of `mode` make ([`triangulate`]).
+fn triangle_count(mode: gltf::mesh::Mode, indices: u64) -> u64 {
+    match mode {
+        gltf::mesh::Mode::Triangles => indices / 3,
+        _ => indices.saturating_sub(2),
+    }
+}
+
+/// Reserves what reading `source` takes, from its accessors' counts, before any is read: each
+/// surface primitive's vertices and triangles with every attribute, in turn (so that an accessor
+/// that several primitives share counts once for each), and the mesh's copy of the file's
+/// `materials`; then the attributes and indices of its largest primitive as they are read, which
+/// are freed once it is added. Returns the mesh's vertex and triangle counts and the bytes of that
+/// last reservation.
+fn reserve_primitives(
+    path: &Path,
+    source: &gltf::Mesh,
+    materials: usize,
+    budget: &mut LoadBudget,
+) -> Result<(usize, usize, u64), SceneError> {
+    use std::mem::size_of;
+    let at = format!("meshes[{}]", source.index());
+    let copy = ((materials + 1) * size_of::<Material>()) as u64;
+    budget.reserve(path, &at, "its copy of the file's materials", copy)?;
+    let (mut vertices, mut triangles, mut reading) = (0, 0, 0);
+    for primitive in source.primitives().filter(|p| is_surface(p.mode())) {
+        // An accessor without a buffer view has no data to read (checked: the rest lie in theirs).
+        let count = |accessor: Option<gltf::Accessor>| {
+            (accessor.filter(|a| a.view().is_some())).map(|a| a.count() as u64)
+        };
+        let corners = count(primitive.get(&gltf::Semantic::Positions)).unwrap_or(0);
+        let indices = count(primitive.indices()).unwrap_or(corners);
+        let pieces = triangle_count(primitive.mode(), indices);
+        let what = format!("its {corners} vertices and {pieces} triangles");
+        let at = primitive_path(source, &primitive);
+        budget.reserve(path, at, &what, mesh_bytes(corners, pieces))?;
+        vertices += corners;
+        triangles += pieces;
+        // Positions, normals and texture coordinates; indices; triangles.
+        let per_vertex = 2 * size_of::<[f32; 3]>() + size_of::<Vec2>();
+        let read = corners * per_vertex as u64
+            + indices * size_of::<u32>() as u64
+            + pieces * size_of::<[u32; 3]>() as u64;
+        reading = reading.max(read);
+    }
+    let what = "reading its largest primitive's attributes and indices";
+    budget.reserve(path, at, what, reading)?;
+    Ok((vertices as usize, triangles as usize, reading))
 }
 
 /// A primitive's texture coordinates, as quatrace's `(u, 1 − v)` (glTF's `v` points down the
@@ -1371,23 +1665,46 @@ fn choose_camera(
 /// A glTF file as one mesh named `name` (a TOML `[[mesh]] path = "model.glb"`): every mesh its
 /// default scene places, baked into the file's space by its node (mirrored ones with their
 /// windings flipped, so that normals stay outward), with the file's materials. Its camera,
-/// lights and animation are not used (the file is loaded at frame 0).
+/// lights and animation are not used (the file is loaded at frame 0). The baked mesh is reserved
+/// before it is made, and the file's own meshes given back once it is.
 pub fn baked_mesh(
     path: &Path,
     name: &str,
+    budget: &mut LoadBudget,
 ) -> Result<(Mesh, Vec<String>, Vec<InputFile>), SceneError> {
-    let scene = load(path, &GltfOptions::default())?;
+    let scene = load(path, &GltfOptions::default(), budget)?;
+    let placed = |count: fn(&Mesh) -> usize| -> usize {
+        (scene.instances.iter())
+            .map(|i| count(&scene.meshes[i.mesh]))
+            .sum()
+    };
+    let (vertices, triangles) = (placed(|m| m.positions.len()), placed(|m| m.triangles.len()));
+    let what = format!(
+        "baking the {} meshes its nodes place into one of {vertices} vertices and {triangles} \
+         triangles",
+        scene.instances.len()
+    );
+    budget.reserve(
+        path,
+        "nodes",
+        &what,
+        mesh_bytes(vertices as u64, triangles as u64),
+    )?;
     let mut mesh = Mesh {
         name: name.to_string(),
-        positions: Vec::new(),
-        triangles: Vec::new(),
+        positions: Vec::with_capacity(vertices),
+        triangles: Vec::with_capacity(triangles),
         color: Vec3::ONE,
-        triangle_colors: Vec::new(),
+        triangle_colors: Vec::with_capacity(triangles),
         surface: Default::default(),
     };
+    mesh.surface.triangle_materials.reserve_exact(triangles);
     let has = |corners: fn(&Mesh) -> bool| scene.meshes.iter().any(corners);
     let has_normals = has(|m| !m.surface.corner_normals.is_empty());
     let has_uvs = has(|m| !m.surface.corner_uvs.is_empty());
+    let corners = |has: bool| if has { triangles } else { 0 };
+    (mesh.surface.corner_normals).reserve_exact(corners(has_normals));
+    (mesh.surface.corner_uvs).reserve_exact(corners(has_uvs));
     for instance in &scene.instances {
         let source = &scene.meshes[instance.mesh];
         let transform = &instance.transform;
@@ -1430,6 +1747,8 @@ pub fn baked_mesh(
     if let Some(first) = scene.meshes.first() {
         mesh.surface.materials = first.surface.materials.clone();
     }
+    let own = |m: &Mesh| mesh_bytes(m.positions.len() as u64, m.triangles.len() as u64);
+    budget.release(scene.meshes.iter().map(own).sum());
     Ok((mesh, scene.warnings, scene.inputs))
 }
 

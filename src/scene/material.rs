@@ -170,6 +170,10 @@ fn linear_from_srgb8(code: u8) -> f32 {
     }
 }
 
+/// Bytes of decoded samples per texel of a JPEG at most: its 8-bit RGB output, and for a progressive
+/// one the 16-bit coefficients of its three components, kept until the last scan.
+const JPEG_SAMPLE_BYTES_PER_TEXEL: u64 = 3 + 3 * 2;
+
 /// An error unless `width × height` is at most [`MAX_TEXELS`].
 fn check_size(width: u64, height: u64) -> Result<(), String> {
     if width * height > MAX_TEXELS {
@@ -181,9 +185,25 @@ fn check_size(width: u64, height: u64) -> Result<(), String> {
     Ok(())
 }
 
+/// An error unless decoding `width × height` texels, `samples` bytes of decoded samples and then
+/// the linear texels, takes at most `max_bytes`.
+fn check_memory(width: u64, height: u64, samples: u64, max_bytes: u64) -> Result<(), String> {
+    let bytes = samples + width * height * std::mem::size_of::<Vec3>() as u64;
+    if bytes > max_bytes {
+        return Err(format!(
+            "decoding its {width} × {height} texels would take {}, more than the {} that the \
+             memory limit leaves (refused from the image header): raise --memory-limit or use a \
+             smaller image",
+            super::budget::size(bytes),
+            super::budget::size(max_bytes)
+        ));
+    }
+    Ok(())
+}
+
 /// Linear texels from 8-bit sRGB samples of `channels` per pixel (grey, grey + alpha, RGB or
-/// RGBA; alpha is ignored).
-fn texels_from_srgb8(samples: &[u8], channels: usize) -> Vec<Vec3> {
+/// RGBA; alpha is ignored), made in place (one allocation of the texels, no copy).
+fn texels_from_srgb8(samples: &[u8], channels: usize) -> Arc<[Vec3]> {
     let table: Vec<f32> = (0..=255).map(linear_from_srgb8).collect();
     samples
         .chunks_exact(channels)
@@ -201,10 +221,15 @@ fn texels_from_srgb8(samples: &[u8], channels: usize) -> Vec<Vec3> {
 impl Texture {
     /// A texture of `width × height` linear texels, row by row from the top, repeating.
     pub fn new(width: usize, height: usize, texels: Vec<Vec3>) -> Option<Self> {
-        (width > 0 && height > 0 && texels.len() == width * height).then(|| Self {
+        Self::from_texels(width, height, texels.into())
+    }
+
+    /// [`Texture::new`] from texels already shared.
+    fn from_texels(width: usize, height: usize, texels: Arc<[Vec3]>) -> Option<Self> {
+        (width > 0 && height > 0 && texels.len() == width * height).then_some(Self {
             width,
             height,
-            texels: texels.into(),
+            texels,
             wrap: [Wrap::Repeat; 2],
         })
     }
@@ -225,6 +250,11 @@ impl Texture {
         &self.texels
     }
 
+    /// The bytes the texels take (shared by the clones).
+    pub fn bytes(&self) -> u64 {
+        super::budget::bytes_of(&self.texels, self.texels.len() as u64)
+    }
+
     /// The built-in `"checker"`: one period of a light and a dark grey square each way (16 × 16
     /// texels, so that bilinear filtering softens only the squares' edges).
     pub fn checker() -> Self {
@@ -241,28 +271,43 @@ impl Texture {
         Self::new(16, 16, texels).expect("16 × 16 texels")
     }
 
-    /// Reads an image file ([`Texture::decode`]).
+    /// Reads an image file ([`Texture::decode`]), without a memory limit.
     pub fn load(path: &Path) -> Result<Self, String> {
+        Self::load_within(path, u64::MAX)
+    }
+
+    /// Reads an image file whose bytes and decoding take at most `max_bytes` together (the file
+    /// is refused by its size before it is read, its decoding from the image header).
+    pub fn load_within(path: &Path, max_bytes: u64) -> Result<Self, String> {
         if let Some(problem) = super::unreadable_input(path) {
             return Err(format!("it {problem}"));
         }
+        let length = super::file_len(path);
+        if length > max_bytes {
+            return Err(format!(
+                "the file of {} is more than the {} that the memory limit leaves",
+                super::budget::size(length),
+                super::budget::size(max_bytes)
+            ));
+        }
         let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
-        Self::decode(&bytes)
+        Self::decode(&bytes, max_bytes - length)
     }
 
     /// Decodes an 8-bit sRGB PNG or a baseline or progressive JPEG (told apart by their
-    /// signatures) of at most [`MAX_TEXELS`] texels into linear RGB.
-    pub fn decode(bytes: &[u8]) -> Result<Self, String> {
+    /// signatures) of at most [`MAX_TEXELS`] texels into linear RGB, refusing from its header an
+    /// image whose decoding would take more than `max_bytes`.
+    pub fn decode(bytes: &[u8], max_bytes: u64) -> Result<Self, String> {
         if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
-            Self::decode_png(bytes)
+            Self::decode_png(bytes, max_bytes)
         } else if bytes.starts_with(&[0xff, 0xd8, 0xff]) {
-            Self::decode_jpeg(bytes)
+            Self::decode_jpeg(bytes, max_bytes)
         } else {
             Err("neither a PNG nor a JPEG image (its first bytes are neither signature)".into())
         }
     }
 
-    fn decode_png(bytes: &[u8]) -> Result<Self, String> {
+    fn decode_png(bytes: &[u8], max_bytes: u64) -> Result<Self, String> {
         let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
         decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
         let mut reader = decoder.read_info().map_err(|e| format!("PNG: {e}"))?;
@@ -271,16 +316,17 @@ impl Texture {
         let size = reader
             .output_buffer_size()
             .ok_or("the image is too large")?;
+        check_memory(width.into(), height.into(), size as u64, max_bytes)?;
         let mut samples = vec![0; size];
         let info = reader
             .next_frame(&mut samples)
             .map_err(|e| format!("PNG: {e}"))?;
         let texels = texels_from_srgb8(&samples[..info.buffer_size()], info.color_type.samples());
-        Self::new(info.width as usize, info.height as usize, texels)
+        Self::from_texels(info.width as usize, info.height as usize, texels)
             .ok_or_else(|| "the image is empty".to_string())
     }
 
-    fn decode_jpeg(bytes: &[u8]) -> Result<Self, String> {
+    fn decode_jpeg(bytes: &[u8], max_bytes: u64) -> Result<Self, String> {
         use zune_core::{bytestream::ZCursor, colorspace::ColorSpace, options::DecoderOptions};
         let options = (DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::RGB))
             .set_max_width(usize::from(u16::MAX))
@@ -290,10 +336,13 @@ impl Texture {
             .decode_headers()
             .map_err(|e| format!("JPEG: {e:?}"))?;
         let (width, height) = decoder.dimensions().ok_or("JPEG: no frame header")?;
-        check_size(width as u64, height as u64)?;
+        let (width64, height64) = (width as u64, height as u64);
+        check_size(width64, height64)?;
+        let samples = width64 * height64 * JPEG_SAMPLE_BYTES_PER_TEXEL;
+        check_memory(width64, height64, samples, max_bytes)?;
         let samples = decoder.decode().map_err(|e| format!("JPEG: {e:?}"))?;
         let texels = texels_from_srgb8(&samples, 3);
-        Self::new(width, height, texels).ok_or_else(|| "the image is empty".to_string())
+        Self::from_texels(width, height, texels).ok_or_else(|| "the image is empty".to_string())
     }
 
     /// Bilinear lookup at `uv`, `v` pointing up, the texel centres at `(k + ½)/size`, with the
@@ -389,10 +438,10 @@ mod tests {
     fn png_and_jpeg_decode_to_linear_light() {
         let rgb = [188, 20, 255];
         let linear = Vec3::from(rgb.map(linear_from_srgb8));
-        let png = Texture::decode(&encoded(image::ImageFormat::Png, rgb)).unwrap();
+        let png = Texture::decode(&encoded(image::ImageFormat::Png, rgb), u64::MAX).unwrap();
         assert_eq!((png.width, png.height), (8, 4));
         assert!(png.texels().iter().all(|&t| t == linear));
-        let jpeg = Texture::decode(&encoded(image::ImageFormat::Jpeg, rgb)).unwrap();
+        let jpeg = Texture::decode(&encoded(image::ImageFormat::Jpeg, rgb), u64::MAX).unwrap();
         assert_eq!((jpeg.width, jpeg.height), (8, 4));
         // JPEG is lossy (chroma is subsampled and quantised): each code within 8 of the colour's.
         let code = |linear: f32| {
@@ -411,19 +460,19 @@ mod tests {
 
     #[test]
     fn images_that_are_neither_broken_nor_too_large_are_refused_with_the_reason() {
-        let not_an_image = Texture::decode(b"GIF89a....").unwrap_err();
+        let not_an_image = Texture::decode(b"GIF89a....", u64::MAX).unwrap_err();
         assert!(
             not_an_image.contains("neither a PNG nor a JPEG"),
             "{not_an_image}"
         );
         let mut truncated = encoded(image::ImageFormat::Jpeg, [1, 2, 3]);
         truncated.truncate(truncated.len() / 2);
-        assert!(Texture::decode(&truncated).is_err());
+        assert!(Texture::decode(&truncated, u64::MAX).is_err());
         // A real JPEG whose frame header is made to claim 65535 × 65535 pixels.
         let mut huge = encoded(image::ImageFormat::Jpeg, [1, 2, 3]);
         let frame = huge.windows(2).position(|m| m == [0xff, 0xc0]).unwrap();
         huge[frame + 5..frame + 9].fill(0xff);
-        let refused = Texture::decode(&huge).unwrap_err();
+        let refused = Texture::decode(&huge, u64::MAX).unwrap_err();
         assert!(refused.contains("more than the"), "{refused}");
     }
 

@@ -24,6 +24,7 @@
 //! Without a `[camera]`, a camera is placed that frames the scene's bounding box.
 
 pub mod animation;
+mod budget;
 pub mod builtin;
 pub mod gltf;
 pub mod inversion;
@@ -352,7 +353,7 @@ impl Scene {
         }
         if is_gltf {
             budget.take(path, "glTF", file_len(path), LOAD_BYTES_PER_OBJ_BYTE)?;
-            return gltf::load(path, gltf);
+            return gltf::load(path, gltf, &mut budget);
         }
         if is_obj {
             if gltf.camera != gltf::CameraChoice::First {

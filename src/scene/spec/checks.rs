@@ -628,7 +628,7 @@ pub(super) fn meshes(
                 let extension = full.extension().map(|e| e.to_ascii_lowercase());
                 let mesh = if extension.is_some_and(|e| e == "gltf" || e == "glb") {
                     let (mesh, warnings, inputs) =
-                        super::super::gltf::baked_mesh(&full, &spec.name)?;
+                        super::super::gltf::baked_mesh(&full, &spec.name, &mut cx.budget)?;
                     cx.warnings.extend(warnings);
                     cx.inputs.extend(inputs);
                     mesh

@@ -196,7 +196,8 @@ fn gltf_shot(
         super::LOAD_BYTES_PER_OBJ_BYTE,
     )?;
     // The file's own errors name it and their glTF path, after the TOML's field.
-    let mut shot = gltf::load(&path, &options).map_err(|e| cx.error("gltf.path", e.to_string()))?;
+    let mut shot = gltf::load(&path, &options, &mut cx.budget)
+        .map_err(|e| cx.error("gltf.path", e.to_string()))?;
     cx.warnings.append(&mut shot.warnings);
     cx.inputs.append(&mut shot.inputs);
     Ok(shot)
