@@ -81,7 +81,7 @@ fn output_key(path: &Path) -> FileKey {
 }
 
 /// `a/./b/../c` → `a/c`, lexically (a leading `..` is kept).
-fn normalise(path: &Path) -> PathBuf {
+pub(crate) fn normalise(path: &Path) -> PathBuf {
     let mut parts: Vec<Component> = Vec::new();
     for component in path.components() {
         match component {

@@ -458,11 +458,17 @@ fn submitting_without_slurm_is_a_clear_error() {
     );
     let mut args = vec!["farm", "slurm", scene.to_str().unwrap(), "--frames", "0..1"];
     args.extend(["-o", "f/s.exr", "--", "--frames", "0..3"]);
-    refused(d, &args, 2, "may not include --frames", "f");
+    refused(
+        d,
+        &args,
+        2,
+        "'--frames <A..B>' cannot be used multiple times",
+        "f",
+    );
     fs::write(d.join("file"), "").unwrap();
     let mut args = vec!["farm", "slurm", scene.to_str().unwrap(), "--frames", "0..1"];
     args.extend(["-o", "file/farm/s.exr"]);
-    refused(d, &args, 1, "cannot make the directory", "file/farm");
+    refused(d, &args, 2, "is not a directory", "file/farm");
 }
 
 /// A real single-node Slurm cluster, started and stopped by `tests/slurm.sh` (root, Debian's

@@ -1,12 +1,14 @@
 //! The farm commands: `merge` and `farm slurm`.
 
-use super::args::frame_range;
-use super::image::OutputArgs;
-use super::{usage, Cli, Command};
+use super::args::{frame_range, load};
+use super::image::{resolve_outputs, OutputArgs};
+use super::{check_no_clash, usage, Cli, Command};
 use crate::farm::merge::{check_parts, write_merged, Part};
-use crate::farm::slurm::{check_sbatch, submit, FarmJob};
-use crate::outputs::{check_outputs, OutputFile};
-use crate::scene::InputFile;
+use crate::farm::slurm::{check_sbatch, shell_line, submit, FarmJob};
+use crate::farm::Band;
+use crate::memory;
+use crate::outputs::{check_outputs, normalise, OutputFile};
+use crate::scene::{InputFile, Scene};
 use anyhow::{Context, Result};
 use clap::Parser;
 use std::path::PathBuf;
@@ -66,15 +68,15 @@ pub struct SlurmArgs {
     #[arg(long, value_name = "M", value_parser = clap::value_parser!(u32).range(1..))]
     max_running: Option<u32>,
 
-    /// Slurm partition.
+    /// Slurm partition (letters, digits and - _ . , : only: it is written on a #SBATCH line).
     #[arg(long, value_name = "P")]
     partition: Option<String>,
 
-    /// Time limit of each task and of the merge job.
+    /// Time limit of each task and of the merge job (letters, digits and - _ . , : only).
     #[arg(long, value_name = "HH:MM:SS")]
     time: Option<String>,
 
-    /// CPUs of each task (its render's --threads).
+    /// CPUs of each task (its render's --threads, so not among the render options then).
     #[arg(long, value_name = "C", value_parser = clap::value_parser!(u32).range(1..=1024))]
     cpus_per_task: Option<u32>,
 
@@ -83,7 +85,9 @@ pub struct SlurmArgs {
     mem_per_cpu: Option<u32>,
 
     /// Further `render` options for every task (after --), such as --channels Z or --spp 16;
-    /// not -o, --frames, --frame, --crop, --tile or the extra outputs.
+    /// not those farm slurm gives every task itself (-o, --frames, --tile, --skip-existing,
+    /// --quiet, --threads with --cpus-per-task), --frame, --crop or the extra outputs. Task 0's
+    /// whole command line is parsed, and its scene loaded, before anything is written.
     #[arg(last = true, value_name = "RENDER OPTIONS")]
     render_options: Vec<String>,
 }
@@ -119,26 +123,52 @@ pub fn run_merge(args: &MergeArgs) -> Result<()> {
     Ok(())
 }
 
-/// `farm …`.
+/// `farm …`: checks everything a task needs (its command line, the scene, the bands, every file
+/// the job writes) before writing anything, then writes the scripts and prints them with the line
+/// that submits them (or, with --submit, submits them).
 pub fn run_farm(command: &FarmCommand) -> Result<()> {
     let FarmCommand::Slurm(args) = command;
-    check_render_options(args)?;
     if args.submit {
         check_sbatch()?;
     }
-    let absolute = |path: &PathBuf, what: &str| {
-        std::path::absolute(path).with_context(|| format!("{}: {what}", path.display()))
-    };
-    let scene = std::fs::canonicalize(&args.scene)
-        .with_context(|| format!("{}: cannot read the scene", args.scene.display()))?;
-    let output = absolute(&args.output, "not a usable output path")?;
+    let job = farm_job(args)?;
+    check_job(&job)?;
+    let scripts = job.write_scripts()?;
+    println!(
+        "job array ({} tasks): {}",
+        job.task_count(),
+        scripts.render.display()
+    );
+    println!("merge job:            {}", scripts.merge.display());
+    if args.submit {
+        let (array, merge) = submit(&job)?;
+        println!("submitted: array job {array}, merge job {merge} (after the array succeeds)");
+    } else {
+        println!("submit with: {}", job.submit_line());
+    }
+    Ok(())
+}
+
+/// The job `args` ask for: the scene by its canonical path, `-o` absolute with its `.` and `..`
+/// applied by name (so that the folders checked are those the tasks write, even below a folder
+/// still to be made), and named `DIR/NAME.exr`.
+fn farm_job(args: &SlurmArgs) -> Result<FarmJob> {
+    let scene = std::fs::canonicalize(&args.scene).map_err(|e| {
+        usage(format!(
+            "{}: cannot read the scene: {e}",
+            args.scene.display()
+        ))
+    })?;
+    let output = std::path::absolute(&args.output)
+        .map(|path| normalise(&path))
+        .map_err(|e| usage(format!("-o {}: {e}", args.output.display())))?;
     if output.extension().is_none_or(|e| e != "exr") {
         return Err(usage(format!(
             "-o {}: name the frames' EXR as DIR/NAME.exr",
             args.output.display()
         )));
     }
-    let job = FarmJob {
+    Ok(FarmJob {
         binary: std::env::current_exe().context("cannot tell where this quatrace binary is")?,
         scene,
         frames: args.frames,
@@ -150,71 +180,79 @@ pub fn run_farm(command: &FarmCommand) -> Result<()> {
         time: args.time.clone(),
         cpus_per_task: args.cpus_per_task,
         mem_per_cpu: args.mem_per_cpu,
+    })
+}
+
+/// Checks everything the job needs before anything is written, each problem a usage error naming
+/// it: the values that reach the scripts; task 0 as the task itself would check its run, short of
+/// rendering (its command line, its EXR options, the scene loaded with its options, its output);
+/// every file the job writes against the files the scene reads, by identity; where the scripts and
+/// folders go; and a row of the image for each band.
+fn check_job(job: &FarmJob) -> Result<()> {
+    job.check_script_values().map_err(usage)?;
+    let task = parse_task(job)?;
+    refuse_shared_outputs(&task)?;
+    let exr = task.exr_options()?;
+    let paths = memory::Paths {
+        ray_trace: true,
+        rasterize: false,
     };
-    let scripts = job.write_scripts()?;
-    println!(
-        "job array ({} tasks): {}",
-        job.task_count(),
-        scripts.render.display()
-    );
-    println!("merge job:            {}", scripts.merge.display());
-    if args.submit {
-        let (array, merge) = submit(&scripts)?;
-        println!("submitted: array job {array}, merge job {merge} (after the array succeeds)");
-    } else {
-        println!(
-            "submit with: jid=$(sbatch --parsable {}) && sbatch --dependency=afterok:$jid \
-             --kill-on-invalid-dep=yes {}",
-            scripts.render.display(),
-            scripts.merge.display()
-        );
+    let (scene, _, _) = load(&task.input, paths).map_err(|e| usage(format!("{e:#}")))?;
+    let files = job.files_written().map_err(usage)?;
+    check_outputs(&files, &scene.inputs).map_err(usage)?;
+    job.check_locations().map_err(usage)?;
+    let outputs = resolve_outputs(&task, "render", exr.channels)?;
+    check_no_clash(&outputs.files(task.frames), &scene)?;
+    check_tiles(job.tiles, &scene)
+}
+
+/// Task 0's exact command line ([`FarmJob::task_command`]) parsed as `render` parses it; a
+/// failure names the problem and shows the command.
+fn parse_task(job: &FarmJob) -> Result<OutputArgs> {
+    let command = job.task_command(0);
+    let cli = Cli::try_parse_from(&command).map_err(|e| {
+        let message = e.to_string();
+        let first = message.lines().next().unwrap_or_default();
+        usage(format!(
+            "the render options after --: {}; task 0 would run: {}",
+            first.trim_start_matches("error: "),
+            shell_line(&command)
+        ))
+    })?;
+    match cli.command {
+        Command::Render(task) => Ok(task),
+        _ => unreachable!("a task's command is render"),
+    }
+}
+
+/// Refuses more bands than the scene's image has rows (a band would be empty).
+fn check_tiles(tiles: u32, scene: &Scene) -> Result<()> {
+    let (width, height) = (scene.camera.width, scene.camera.height);
+    let band = Band {
+        index: 0,
+        count: tiles,
+    };
+    if band.window(width, height).is_none() {
+        return Err(usage(format!(
+            "--tiles {tiles}: the {width}×{height} image has only {height} rows, fewer than the \
+             bands asked for"
+        )));
     }
     Ok(())
 }
 
-/// Checks the tasks' `render` options by parsing them as `render` does, refusing those that the
-/// farm sets itself (or that would make every task write the same extra file).
-fn check_render_options(args: &SlurmArgs) -> Result<()> {
-    let command = ["quatrace", "render", "scene.toml"]
-        .into_iter()
-        .map(String::from)
-        .chain(args.render_options.iter().cloned());
-    let cli = Cli::try_parse_from(command).map_err(|e| {
-        let message = e.to_string();
-        let first = message.lines().next().unwrap_or_default();
-        usage(format!(
-            "the render options after --: {}",
-            first.trim_start_matches("error: ")
-        ))
-    })?;
-    let Command::Render(render) = cli.command else {
-        unreachable!("parsed as render");
-    };
-    let OutputArgs {
-        output,
-        frames,
-        crop,
-        tile,
-        png,
-        depth_png,
-        stats,
-        ..
-    } = &render;
-    let taken = [
-        ("-o", output.is_some()),
-        ("--frames", frames.is_some()),
-        ("--frame", render.input.frame.is_some()),
-        ("--crop", crop.is_some()),
-        ("--tile", tile.is_some()),
-        ("--png", png.is_some()),
-        ("--depth-png", depth_png.is_some()),
-        ("--stats", stats.is_some()),
+/// Refuses the extra outputs among a task's render options: every task would write that one file.
+fn refuse_shared_outputs(render: &OutputArgs) -> Result<()> {
+    let shared = [
+        ("--png", render.png.is_some()),
+        ("--depth-png", render.depth_png.is_some()),
+        ("--stats", render.stats.is_some()),
     ];
-    if let Some((flag, _)) = taken.iter().find(|(_, set)| *set) {
-        return Err(usage(format!(
-            "the render options after -- may not include {flag}: farm slurm sets the frames, \
-             bands and outputs of every task itself"
-        )));
+    match shared.iter().find(|(_, set)| *set) {
+        Some((flag, _)) => Err(usage(format!(
+            "the render options after -- may not include {flag}: every task would write that \
+             one file"
+        ))),
+        None => Ok(()),
     }
-    Ok(())
 }
