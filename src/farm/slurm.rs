@@ -50,11 +50,10 @@ pub struct Scripts {
 
 /// One part of the job: a band of a frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Slot {
-    /// The frame.
-    pub frame: i64,
+struct Slot {
+    frame: i64,
     /// The band, from 0 at the top.
-    pub tile: u32,
+    tile: u32,
 }
 
 /// A number that differs between the tasks (or between the merge job's rounds), held by a shell
@@ -257,7 +256,7 @@ impl FarmJob {
 
     /// What task `task` renders: band `task mod N` of frame `A + task div N` (the render script's
     /// arithmetic).
-    pub fn slot_of_task(&self, task: u64) -> Slot {
+    fn slot_of_task(&self, task: u64) -> Slot {
         let tiles = u64::from(self.tiles);
         Slot {
             frame: self.frames.0 + (task / tiles) as i64,
@@ -265,12 +264,17 @@ impl FarmJob {
         }
     }
 
+    /// `DIR/parts/NAME_t`: how every part's name starts.
+    fn part_stem(&self) -> String {
+        let stem = self.parts_dir().join(format!("{}_t", self.name()));
+        stem.to_string_lossy().into_owned()
+    }
+
     /// A task's `-o`: `DIR/parts/NAME_tKKK.exr`, which its `--frames F..F` makes
     /// `DIR/parts/NAME_tKKK_FFFF.exr` (the part of [`FarmJob::part_word`]).
     fn task_output_word(&self) -> Word {
-        let stem = self.parts_dir().join(format!("{}_t", self.name()));
         Word(vec![
-            Piece::Text(stem.to_string_lossy().into_owned()),
+            Piece::Text(self.part_stem()),
             Piece::Number(Number::PaddedTile),
             Piece::Text(".exr".into()),
         ])
@@ -278,9 +282,8 @@ impl FarmJob {
 
     /// A part as the merge job names it: `DIR/parts/NAME_tKKK_FFFF.exr`.
     fn part_word(&self) -> Word {
-        let stem = self.parts_dir().join(format!("{}_t", self.name()));
         Word(vec![
-            Piece::Text(stem.to_string_lossy().into_owned()),
+            Piece::Text(self.part_stem()),
             Piece::Number(Number::PaddedTile),
             Piece::Text("_".into()),
             Piece::Number(Number::PaddedFrame),
