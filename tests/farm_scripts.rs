@@ -467,3 +467,31 @@ fn a_job_whose_tasks_would_fail_is_refused_before_anything_is_written() {
         refused(&output, &[scene, says], d, &before);
     }
 }
+
+#[test]
+fn a_path_that_is_not_utf8_is_refused() {
+    use std::os::unix::ffi::OsStrExt;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scene = tiny_scene(d, "s.toml", "m.obj");
+    let odd = d.join(std::ffi::OsStr::from_bytes(b"odd\xff"));
+    fs::create_dir(&odd).unwrap();
+    let odd_scene = odd.join("s.toml");
+    fs::copy(&scene, &odd_scene).unwrap();
+    fs::copy(d.join("m.obj"), odd.join("m.obj")).unwrap();
+    let before = snapshot(d);
+    for (scene, out, says) in [
+        (&scene, odd.join("shot.exr"), "-o"),
+        (&odd_scene, d.join("shot.exr"), "the scene"),
+    ] {
+        let output = Command::new(env!("CARGO_BIN_EXE_quatrace"))
+            .args(["farm", "slurm"])
+            .arg(scene)
+            .args(["--frames", "0..1", "-o"])
+            .arg(&out)
+            .current_dir(d)
+            .output()
+            .unwrap();
+        refused(&output, &[says, "not UTF-8"], d, &before);
+    }
+}
