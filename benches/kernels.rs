@@ -82,6 +82,7 @@ fn kernels(c: &mut Criterion) {
     let mesh = Mesh {
         name: "sphere".into(),
         positions,
+        parsed_positions: Vec::new(),
         triangles,
         color: glam::Vec3::ONE,
         triangle_colors: Vec::new(),

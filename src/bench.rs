@@ -56,6 +56,7 @@ fn bumpy_sphere(triangles: usize) -> Mesh {
     Mesh {
         name: "bumpy_sphere".into(),
         positions,
+        parsed_positions: Vec::new(),
         triangles,
         color: Vec3::splat(0.8),
         triangle_colors: Vec::new(),

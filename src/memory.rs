@@ -70,7 +70,10 @@ pub fn estimate(scene: &Scene, paths: Paths) -> Estimate {
     let meshes: u64 = scene
         .meshes
         .iter()
-        .map(|m| 12 * (m.positions.len() + m.triangles.len() + m.triangle_colors.len()) as u64)
+        .map(|m| {
+            let f32_triples = m.positions.len() + m.triangles.len() + m.triangle_colors.len();
+            (12 * f32_triples + 24 * m.parsed_positions.len()) as u64
+        })
         .sum();
     let instanced = scene.instanced_triangle_count() as u64;
     let instances = scene.instances.len() as u64;
@@ -147,6 +150,18 @@ mod tests {
         let message = check(&estimate, estimate.total() - 1).unwrap_err();
         assert!(message.contains("images 0.09 GiB"), "{message}");
         assert!(message.contains("--memory-limit"), "{message}");
+    }
+
+    /// The meshes' part counts 24 bytes more for each position a mesh keeps as parsed.
+    #[test]
+    fn positions_kept_as_parsed_are_counted() {
+        let meshes = |scene: &Scene| estimate(scene, RAY).parts[0];
+        let mut scene = default_scene(64, 48);
+        let before = meshes(&scene);
+        let mesh = &mut scene.meshes[0];
+        mesh.parsed_positions = mesh.positions.iter().map(|p| p.as_dvec3()).collect();
+        let kept = mesh.parsed_positions.len() as u64;
+        assert_eq!(meshes(&scene), ("meshes", before.1 + 24 * kept));
     }
 
     #[test]

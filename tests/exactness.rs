@@ -8,8 +8,12 @@
 //!   between hit and miss, until the `f32` tests started at the ray's point nearest the mesh.
 //! - An icosphere of radius 48 whose vertices sit at ~10⁶ (on `f32`'s 1/16 grid there), seen from
 //!   145 away, baked into the OBJ and instanced there: rounding the ray's shifted `f32` origin at
-//!   10⁶ moved the ray off its line by up to 0.03 units (17 pixels flipped between hit and miss, a
-//!   depth 96 % off), until the `f32` tests ran in the BLAS's own frame, centred on its bounds.
+//!   10⁶ moved the ray off its line by up to 0.03 units (10 pixels flipped between hit and miss,
+//!   depths 78 % off), until the `f32` tests ran in the BLAS's own frame, centred on its bounds.
+//! - OBJs whose decimals are not `f32`-exact: a bumpy sphere and a ground 10⁻² below the eye. Both
+//!   paths took their depths on the vertices rounded to `f32` (relative errors of 10⁻⁶ on the
+//!   ground, amplified by 1/cos at grazing pixels), until each mesh kept its positions as parsed
+//!   for the depth step.
 
 mod common;
 use common::*;
@@ -65,7 +69,8 @@ fn hit_f64(o: DVec3, d: DVec3, [a, b, c]: [DVec3; 3], near: f64) -> Option<f64> 
     (u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t >= near).then_some(t)
 }
 
-/// The planar depth of each pixel's nearest hit by brute force over every triangle, in `f64`.
+/// The planar depth of each pixel's nearest hit by brute force over every triangle as parsed, in
+/// `f64`.
 fn brute_force_depths(scene: &Scene) -> Vec<Option<f64>> {
     let camera = &scene.camera;
     let triangles: Vec<[DVec3; 3]> = scene
@@ -74,8 +79,8 @@ fn brute_force_depths(scene: &Scene) -> Vec<Option<f64>> {
         .flat_map(|instance| {
             let mesh = &scene.meshes[instance.mesh];
             (0..mesh.triangles.len()).map(move |i| {
-                mesh.triangle_vertices(i)
-                    .map(|v| instance.transform.world_from_local_point(v.as_dvec3()))
+                mesh.parsed_triangle_vertices(i)
+                    .map(|v| instance.transform.world_from_local_point(v))
             })
         })
         .collect();
@@ -237,6 +242,110 @@ fn a_far_baked_icosphere_is_covered_and_exact_on_both_paths() {
 #[test]
 fn a_far_instanced_icosphere_is_covered_and_exact_on_both_paths() {
     assert_exact_on_both_paths(far_instanced_icosphere, "far_instanced.toml");
+}
+
+/// The bumpy sphere `r = 1 + 0.06 sin5ϑ cos7φ` about `centre`, `rings × 2·rings` segments (as
+/// `make_sphere.py` makes the 1M one), its vertices in `f64`.
+fn bumpy_sphere(centre: DVec3, rings: usize) -> (Vec<DVec3>, Vec<[usize; 3]>) {
+    use std::f64::consts::PI;
+    let segments = 2 * rings;
+    let mut positions = vec![centre + DVec3::Y];
+    for i in 1..rings {
+        let polar = PI * i as f64 / rings as f64;
+        for j in 0..segments {
+            let azimuth = 2.0 * PI * j as f64 / segments as f64;
+            let r = 1.0 + 0.06 * (5.0 * polar).sin() * (7.0 * azimuth).cos();
+            let (sin, cos) = polar.sin_cos();
+            positions.push(centre + r * DVec3::new(sin * azimuth.cos(), cos, -sin * azimuth.sin()));
+        }
+    }
+    positions.push(centre - DVec3::Y);
+    let ring = |i: usize, j: usize| 1 + i * segments + j % segments;
+    let south = positions.len() - 1;
+    let mut faces = Vec::new();
+    for j in 0..segments {
+        faces.push([0, ring(0, j), ring(0, j + 1)]);
+        faces.push([south, ring(rings - 2, j + 1), ring(rings - 2, j)]);
+        for i in 0..rings - 2 {
+            faces.push([ring(i, j), ring(i + 1, j), ring(i + 1, j + 1)]);
+            faces.push([ring(i, j), ring(i + 1, j + 1), ring(i, j + 1)]);
+        }
+    }
+    (positions, faces)
+}
+
+/// Writes a bumpy sphere and a ground 10⁻² below the eye as OBJs of 17-digit decimals, none of
+/// them exact in `f32` (the ground's height `-0.3` among them); returns the OBJs' triangles.
+fn decimal_objs(dir: &Path) -> Vec<Vec<[DVec3; 3]>> {
+    let ground = (
+        [
+            (-1000.3, -999.7),
+            (1000.1, -999.9),
+            (999.9, 1000.3),
+            (-999.7, 1000.1),
+        ]
+        .map(|(x, z)| DVec3::new(x, -0.3, z))
+        .to_vec(),
+        vec![[0, 2, 1], [0, 3, 2]],
+    );
+    let ball = bumpy_sphere(DVec3::new(0.2, 0.8, -3.5), 24);
+    let meshes = [("ground", ground), ("ball", ball)];
+    let mut scene = String::from(
+        "[camera]\nposition = [0.0, -0.29, 0.0]\nlook_at = [0.2, 0.5, -3.5]\nfov_y_deg = 50.0\n\
+         [image]\nwidth = 320\nheight = 240\n",
+    );
+    for (name, (positions, faces)) in &meshes {
+        fs::write(dir.join(format!("{name}.obj")), obj_text(positions, faces)).unwrap();
+        scene += &format!(
+            "[[mesh]]\nname = \"{name}\"\npath = \"{name}.obj\"\n[[instance]]\nmesh = \"{name}\"\n"
+        );
+    }
+    fs::write(dir.join("decimals.toml"), scene).unwrap();
+    meshes
+        .iter()
+        .map(|(_, (positions, faces))| faces.iter().map(|f| f.map(|v| positions[v])).collect())
+        .collect()
+}
+
+/// The depths of both paths are those of the OBJs' own numbers: the brute force runs on the
+/// meshes as loaded, so first their parsed vertices must be the file's, triangle by triangle.
+#[test]
+fn depths_are_exact_to_the_decimals_of_the_objs() {
+    let dir = tempfile::tempdir().unwrap();
+    let written = decimal_objs(dir.path());
+    let scene = Scene::load(&dir.path().join("decimals.toml")).unwrap();
+    for (mesh, triangles) in scene.meshes.iter().zip(&written) {
+        let parsed: Vec<[DVec3; 3]> = (0..mesh.triangles.len())
+            .map(|i| mesh.parsed_triangle_vertices(i))
+            .collect();
+        assert_eq!(&parsed, triangles, "mesh '{}'", mesh.name);
+        let rounded = (parsed.iter().flatten()).filter(|p| p.as_vec3().as_dvec3() != **p);
+        assert_eq!(
+            rounded.count(),
+            3 * parsed.len(),
+            "no vertex is exact in f32"
+        );
+    }
+    assert_exact_on_both_paths(|dir| drop(decimal_objs(dir)), "decimals.toml");
+    // Both take the depth of a triangle by the one formula on the same numbers: where they hit
+    // the same triangle, the same bits.
+    let [ray, raster] = ["render", "raster"].map(|command| {
+        let args = [command, "decimals.toml", "-q", "-o", "d.exr"];
+        quatrace_ok(dir.path(), &[&args[..], &["--channels", "Z,id"]].concat());
+        read_exr(&dir.path().join("d.exr"))
+    });
+    let ids = |image: &Exr, k: usize| (image.id("id.instance")[k], image.id("id.primitive")[k]);
+    let same_triangle: Vec<usize> = (0..ray.channel("Z").len())
+        .filter(|&k| ray.channel("Z")[k].is_finite() && ids(&ray, k) == ids(&raster, k))
+        .collect();
+    assert!(same_triangle.len() > 320 * 240 / 6);
+    for k in same_triangle {
+        assert_eq!(
+            ray.channel("Z")[k].to_bits(),
+            raster.channel("Z")[k].to_bits(),
+            "pixel {k}"
+        );
+    }
 }
 
 #[test]

@@ -13,6 +13,7 @@ fn mesh(name: &str, (positions, triangles): (Vec<Vec3>, Vec<[u32; 3]>)) -> Mesh 
     Mesh {
         name: name.into(),
         positions,
+        parsed_positions: Vec::new(),
         triangles,
         color: Vec3::ONE,
         triangle_colors: vec![],

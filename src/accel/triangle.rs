@@ -1,6 +1,7 @@
 //! Woop, Benthin and Wald's watertight ray/triangle test (JCGT 2(1), 2013) and the per-space ray
 //! set-up it needs.
 
+use crate::scene::plane_hit;
 use glam::{DVec3, Vec2, Vec3A};
 use obvhs::ray::Ray;
 
@@ -153,7 +154,7 @@ impl PreparedRay {
     /// of its `f32` arithmetic.
     #[inline(always)]
     pub(super) fn precise_t(&self, vertex: DVec3, normal: DVec3) -> f64 {
-        normal.dot(vertex - self.origin) / normal.dot(self.direction)
+        plane_hit(vertex, normal, self.origin, self.direction)
     }
 
     /// Woop–Benthin–Wald watertight intersection (JCGT 2(1), 2013, Fig. 1): the triangle is sheared

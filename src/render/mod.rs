@@ -95,6 +95,39 @@ mod tests {
         scene
     }
 
+    /// Depths are taken on the positions as parsed ([`Shader::depth_mass`]): a plane at the
+    /// decimal −0.3 is met at 0.3, not at its `f32` (an instance's translation in between); a
+    /// triangle of zero area as parsed but not in `f32` keeps the depth it was found at; and
+    /// nothing is recomputed when no channel needs a depth.
+    #[test]
+    fn depths_are_taken_on_the_positions_as_parsed() {
+        use crate::film::Channel;
+        let dir = tempfile::tempdir().unwrap();
+        // 3b = a exactly in f64; in f32, b rounds to 1 and a to 3 + 2⁻²².
+        let (a, b) = (3.0 + 9.0 * 2f64.powi(-25), 1.0 + 3.0 * 2f64.powi(-25));
+        let obj = format!(
+            "v -1 -1 -0.3\nv 1 -1 -0.3\nv 0 1 -0.3\nv 0 0 -2\nv 3 {a:?} -2\nv 1 {b:?} -2\n\
+             f 1 2 3\nf 4 5 6\n"
+        );
+        std::fs::write(dir.path().join("m.obj"), obj).unwrap();
+        let toml = "[camera]\nposition = [0.0, 0.0, 0.0]\nlook_at = [0.0, 0.0, -1.0]\n\
+                    [[mesh]]\nname = \"m\"\npath = \"m.obj\"\n\
+                    [[instance]]\nmesh = \"m\"\ntranslation = [0.5, 0.25, 0.0]\n";
+        let scene = Scene::from_toml(toml, &dir.path().join("s.toml"), dir.path()).unwrap();
+        let mesh = &scene.meshes[0];
+        assert_ne!(mesh.triangle_normal(1), glam::DVec3::ZERO);
+        let parsed_normal = crate::scene::face_normal(mesh.parsed_triangle_vertices(1));
+        assert_eq!(parsed_normal, glam::DVec3::ZERO);
+        let shader = Shader::new(&scene, ChannelSet::ALL);
+        let forward = glam::DVec3::NEG_Z;
+        let rounded = f64::from(0.3f32);
+        let parsed = shader.depth_mass(0, 0, forward, rounded);
+        assert!((parsed - 0.3).abs() <= 1e-16, "{parsed}");
+        assert_eq!(shader.depth_mass(0, 1, forward, 2.0), 2.0);
+        let colour = Shader::new(&scene, ChannelSet::of(&[Channel::R]));
+        assert_eq!(colour.depth_mass(0, 0, forward, rounded), rounded);
+    }
+
     /// Z is the planar depth `(P − E)·N` of the hit point `P = E + t·D`, and that point lies on
     /// the hit triangle (placed in the world independently, by the instance's forward transform):
     /// on its plane to 1e-9 of the distance, and inside it up to the f32 barycentrics' rounding.

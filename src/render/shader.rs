@@ -3,7 +3,7 @@
 //! ids and distance.
 
 use crate::film::{Channel, ChannelSet, Sample};
-use crate::scene::{Mesh, Scene};
+use crate::scene::{face_normal, plane_hit, Mesh, Scene};
 use glam::{DMat3, DVec3, Vec2, Vec3};
 
 /// Headlight shading, shared by the ray tracer and the rasterizer so that their images agree
@@ -14,6 +14,9 @@ pub struct Shader<'a> {
     channels: ChannelSet,
     /// Each instance's [`InstanceTransform::normal_matrix`](crate::transform::InstanceTransform::normal_matrix).
     normal_matrices: Vec<DMat3>,
+    /// The eye in the space of each instance whose depths are taken on its mesh's
+    /// [`Mesh::parsed_positions`] (none when no channel needs the depth).
+    parsed_depth_eyes: Vec<Option<DVec3>>,
 }
 
 impl<'a> Shader<'a> {
@@ -24,10 +27,19 @@ impl<'a> Shader<'a> {
             .iter()
             .map(|instance| instance.transform.normal_matrix())
             .collect();
+        let needs_depth = channels.contains(Channel::Z) || channels.contains(Channel::Distance);
+        let parsed_depth_eyes = (scene.instances.iter())
+            .map(|instance| {
+                let parsed = !scene.meshes[instance.mesh].parsed_positions.is_empty();
+                (needs_depth && parsed)
+                    .then(|| (instance.transform).local_from_world_point(scene.camera.position))
+            })
+            .collect();
         Self {
             scene,
             channels,
             normal_matrices,
+            parsed_depth_eyes,
         }
     }
 
@@ -40,9 +52,10 @@ impl<'a> Shader<'a> {
     /// ([`face_normal`](crate::scene::face_normal)), seen along `direction` at the barycentrics
     /// `barycentrics()` (read only for a textured surface): base colour ([`Shader::base_color_at`]) ×
     /// (ambient + diffuse |n·v|/(|n||v|)), two-sided, with planar depth `d = m/sinθ` from the mass
-    /// (= ray parameter) `mass`, the world normal `n` (the instance's normal matrix applied to the
-    /// face normal, made unit) and the distance `m‖D‖` from the eye. Only the shader's channels
-    /// are computed (the normal only for colour or the normal channels).
+    /// (= ray parameter) `m` ([`Shader::depth_mass`] of `mass`), the world normal `n` (the
+    /// instance's normal matrix applied to the face normal, made unit) and the distance `m‖D‖`
+    /// from the eye. Only the shader's channels are computed (the normal only for colour or the
+    /// normal channels).
     pub fn shade(
         &self,
         instance: u32,
@@ -52,6 +65,7 @@ impl<'a> Shader<'a> {
         direction: DVec3,
         mass: f64,
     ) -> Sample {
+        let mass = self.depth_mass(instance, primitive, direction, mass);
         let mut sample = Sample {
             alpha: 1.0,
             depth: self.scene.camera.depth_from_mass(mass) as f32,
@@ -74,6 +88,30 @@ impl<'a> Shader<'a> {
             sample.distance = (mass * direction_length) as f32;
         }
         sample
+    }
+
+    /// The mass at which the ray along `direction` from the eye, found to hit triangle `primitive`
+    /// of `instance` at `mass`, meets that triangle's plane as parsed: `m = n·(v₀ − e)/n·d`
+    /// ([`plane_hit`]) in instance space (`e` the eye and `d` the direction carried there by the
+    /// inverse sandwich, the `vᵢ` [`Mesh::parsed_triangle_vertices`], `n` their
+    /// [`face_normal`]), for an instance whose mesh keeps [`Mesh::parsed_positions`]; otherwise
+    /// `mass` (the `f32` positions it was found on are then the parsed ones), and `mass` too where
+    /// the parsed plane is parallel to the ray (a triangle of zero area as parsed, not in `f32`).
+    /// Both paths' depths come from here: a depth is that of the file's own surface up to the
+    /// output's rounding, the same on both.
+    pub fn depth_mass(&self, instance: u32, primitive: u32, direction: DVec3, mass: f64) -> f64 {
+        let Some(eye) = self.parsed_depth_eyes[instance as usize] else {
+            return mass;
+        };
+        let entry = &self.scene.instances[instance as usize];
+        let vertices = self.scene.meshes[entry.mesh].parsed_triangle_vertices(primitive as usize);
+        let local_direction = entry.transform.local_from_world_vector(direction);
+        let parsed = plane_hit(vertices[0], face_normal(vertices), eye, local_direction);
+        if parsed.is_finite() {
+            parsed
+        } else {
+            mass
+        }
     }
 
     /// The unit world normal of a face whose instance-space normal is `local_normal`: the

@@ -927,6 +927,7 @@ fn mesh(
     let mut mesh = Mesh {
         name,
         positions: Vec::new(),
+        parsed_positions: Vec::new(),
         triangles: Vec::new(),
         color: Vec3::splat(0.8),
         triangle_colors: Vec::new(),
@@ -1380,6 +1381,7 @@ pub fn baked_mesh(
     let mut mesh = Mesh {
         name: name.to_string(),
         positions: Vec::new(),
+        parsed_positions: Vec::new(),
         triangles: Vec::new(),
         color: Vec3::ONE,
         triangle_colors: Vec::new(),

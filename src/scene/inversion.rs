@@ -150,6 +150,7 @@ impl Inversion {
         let mut out = Mesh {
             name: mesh.name.clone(),
             positions,
+            parsed_positions: Vec::new(),
             triangles,
             color: mesh.color,
             triangle_colors: Vec::new(),
@@ -435,6 +436,7 @@ mod tests {
                 Vec3::new(1.0, 1.0, h),
                 Vec3::new(-1.0, 1.0, h),
             ],
+            parsed_positions: Vec::new(),
             triangles: vec![[0, 1, 2], [0, 2, 3]],
             color: Vec3::ONE,
             triangle_colors: Vec::new(),

@@ -200,8 +200,13 @@ impl SceneError {
 pub struct Mesh {
     /// The name instances refer to.
     pub name: String,
-    /// Vertex positions.
+    /// Vertex positions, in `f32`: what the ray tracer's and the rasterizer's coverage tests see.
     pub positions: Vec<Vec3>,
+    /// The vertex positions as parsed, in `f64`, when some are not exactly their `f32` in
+    /// `positions` (an OBJ's decimals usually are not); empty when all are (glTF, built-in
+    /// meshes, OBJs of `f32`-exact numbers). Both paths' depths are taken on these
+    /// ([`Mesh::parsed_triangle_vertices`]), 24 bytes a vertex.
+    pub parsed_positions: Vec<DVec3>,
     /// Triangles as vertex indices, in the OBJ's face order (after triangulation).
     pub triangles: Vec<[u32; 3]>,
     /// Base colour (linear RGB) of triangles without a colour of their own.
@@ -217,6 +222,25 @@ pub struct Mesh {
 #[inline(always)]
 pub fn face_normal([a, b, c]: [DVec3; 3]) -> DVec3 {
     (b - a).cross(c - a)
+}
+
+/// The parameter `t = n·(v − o)/n·d` at which the ray `o + t·d` meets the plane through `vertex`
+/// with normal `normal`, in `f64`: the one expression of both paths' depths.
+#[inline(always)]
+pub fn plane_hit(vertex: DVec3, normal: DVec3, origin: DVec3, direction: DVec3) -> f64 {
+    normal.dot(vertex - origin) / normal.dot(direction)
+}
+
+/// A mesh's positions from `parsed` ones: `(positions, parsed_positions)` of [`Mesh`], each `f32`
+/// the nearest to its parsed `f64`, and the parsed ones kept only if some differ from their `f32`.
+/// (Of a decimal of at most 8 significant digits, or the shortest decimal of an `f32`, this is
+/// the nearest `f32` to the decimal itself: that double rounding can only differ by landing
+/// exactly halfway between two `f32`s, which needs 9 digits or more.)
+pub(crate) fn positions_from_parsed(parsed: Vec<DVec3>) -> (Vec<Vec3>, Vec<DVec3>) {
+    use rayon::prelude::*;
+    let positions: Vec<Vec3> = parsed.par_iter().map(|p| p.as_vec3()).collect();
+    let exact = (parsed.par_iter().zip(&positions)).all(|(p, q)| *p == q.as_dvec3());
+    (positions, if exact { Vec::new() } else { parsed })
 }
 
 impl Mesh {
@@ -253,6 +277,16 @@ impl Mesh {
     /// The three vertices of triangle `i`.
     pub fn triangle_vertices(&self, i: usize) -> [Vec3; 3] {
         self.triangles[i].map(|v| self.positions[v as usize])
+    }
+
+    /// The three vertices of triangle `i` as parsed: from [`Mesh::parsed_positions`] if the mesh
+    /// keeps them, else its `f32` positions (which then are the parsed ones).
+    pub fn parsed_triangle_vertices(&self, i: usize) -> [DVec3; 3] {
+        if self.parsed_positions.is_empty() {
+            self.triangle_vertices(i).map(Vec3::as_dvec3)
+        } else {
+            self.triangles[i].map(|v| self.parsed_positions[v as usize])
+        }
     }
 
     /// Local bounding box of the referenced vertices, `(min, max)`.

@@ -1,10 +1,11 @@
-//! OBJ/MTL meshes through tobj (triangulated), with checks that locate problems by file and line.
+//! OBJ/MTL meshes through tobj (triangulated, its numbers parsed as `f64`: the `use_f64` feature),
+//! with checks that locate problems by file and line.
 
 use super::{
-    plain_obj, unreadable_input, without_bom, InputFile, Material, Mesh, SceneError, Surface,
-    Texture, MAX_COORDINATE,
+    plain_obj, positions_from_parsed, unreadable_input, without_bom, InputFile, Material, Mesh,
+    SceneError, Surface, Texture, MAX_COORDINATE,
 };
-use glam::{Vec2, Vec3};
+use glam::{DVec2, DVec3, Vec3};
 use rayon::prelude::*;
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -48,10 +49,12 @@ pub fn load(
         )
     })?;
     let bytes = without_bom(&read);
-    if let Some((positions, triangles)) = plain_obj::read(bytes) {
+    if let Some((parsed, triangles)) = plain_obj::read(bytes) {
+        let (positions, parsed_positions) = positions_from_parsed(parsed);
         return Ok(Mesh {
             name: name.to_string(),
             positions,
+            parsed_positions,
             triangles,
             color: DEFAULT_COLOR,
             triangle_colors: Vec::new(),
@@ -115,7 +118,7 @@ pub fn load(
         let mesh = &model.mesh;
         let material = mesh.material_id.filter(|&m| m < materials.len());
         let base = positions.len() as u32;
-        positions.extend(mesh.positions.chunks_exact(3).map(Vec3::from_slice));
+        positions.extend(mesh.positions.chunks_exact(3).map(DVec3::from_slice));
         triangles.extend(
             mesh.indices
                 .chunks_exact(3)
@@ -129,14 +132,15 @@ pub fn load(
         has_normals &= mesh.normal_indices.len() == mesh.indices.len();
         has_uvs &= mesh.texcoord_indices.len() == mesh.indices.len();
         if has_normals {
-            let normal = |k: &u32| Vec3::from_slice(&mesh.normals[3 * *k as usize..][..3]);
+            let normal =
+                |k: &u32| DVec3::from_slice(&mesh.normals[3 * *k as usize..][..3]).as_vec3();
             let corners = mesh.normal_indices.chunks_exact(3);
             surface
                 .corner_normals
                 .extend(corners.map(|t| [normal(&t[0]), normal(&t[1]), normal(&t[2])]));
         }
         if has_uvs {
-            let uv = |k: &u32| Vec2::from_slice(&mesh.texcoords[2 * *k as usize..][..2]);
+            let uv = |k: &u32| DVec2::from_slice(&mesh.texcoords[2 * *k as usize..][..2]).as_vec2();
             let corners = mesh.texcoord_indices.chunks_exact(3);
             surface
                 .corner_uvs
@@ -163,9 +167,11 @@ pub fn load(
     if triangle_colors.iter().all(|&c| c == DEFAULT_COLOR) {
         triangle_colors.clear();
     }
+    let (positions, parsed_positions) = positions_from_parsed(positions);
     Ok(Mesh {
         name: name.to_string(),
         positions,
+        parsed_positions,
         triangles,
         color: DEFAULT_COLOR,
         triangle_colors,
@@ -212,18 +218,21 @@ fn material(
     } else {
         defaults.diffuse
     };
-    let diffuse = check("Kd", m.diffuse, untinted);
-    let specular = check("Ks", m.specular, defaults.specular);
-    let emission = check("Ke", m.emissive, defaults.emission);
+    // tobj's f64 values as the f32 they were read as before, checked as such.
+    let colour_of = |c: Option<[f64; 3]>| c.map(|c| c.map(|x| x as f32));
+    let number_of = |x: Option<f64>| x.map(|x| x as f32);
+    let diffuse = check("Kd", colour_of(m.diffuse), untinted);
+    let specular = check("Ks", colour_of(m.specular), defaults.specular);
+    let emission = check("Ke", colour_of(m.emissive), defaults.emission);
     let shininess = checked(
-        m.shininess,
+        number_of(m.shininess),
         |s| s.is_finite() && *s >= 0.0,
         "Ns",
         &context,
         warnings,
     );
     let opacity = checked(
-        m.dissolve,
+        number_of(m.dissolve),
         |d| (0.0..=1.0).contains(d),
         "d",
         &context,
@@ -436,6 +445,43 @@ fn locate_vertex_line(path: &Path, index: usize) -> Option<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The mesh of an OBJ text, through [`load`].
+    fn loaded(text: &str) -> Mesh {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.obj");
+        std::fs::write(&path, text).unwrap();
+        load(&path, "m", &mut Vec::new(), &mut Vec::new()).unwrap()
+    }
+
+    /// Both readers keep the positions as parsed, in `f64`, when some decimals are not exact in
+    /// `f32` (each `f32` position the nearest to its parsed one), and no copy when all are.
+    #[test]
+    fn positions_are_kept_as_parsed_by_both_readers() {
+        let faces = "f 1 2 3\nf 1 3 4\n";
+        let decimals = "v 0.1 -0.3 1e-7\nv 1000.3 0 2\nv 1 2.5 0.7\nv -4 0 0\n";
+        let parsed = [
+            DVec3::new(0.1, -0.3, 1e-7),
+            DVec3::new(1000.3, 0.0, 2.0),
+            DVec3::new(1.0, 2.5, 0.7),
+            DVec3::new(-4.0, 0.0, 0.0),
+        ];
+        let plain = loaded(&format!("{decimals}{faces}"));
+        let with_normals = loaded(&format!(
+            "{decimals}vn 0 0 1\nf 1//1 2//1 3//1\nf 1//1 3//1 4//1\n"
+        ));
+        for mesh in [&plain, &with_normals] {
+            assert_eq!(mesh.parsed_positions, parsed);
+            let rounded: Vec<Vec3> = parsed.iter().map(|p| p.as_vec3()).collect();
+            assert_eq!(mesh.positions, rounded);
+        }
+        assert!(with_normals.surface.corner_normals.len() == 2);
+        let exact = loaded(&format!(
+            "v 0.5 -0.25 0.125\nv 1 0 2\nv 1 2.5 7\nv -4 0 0\n{faces}"
+        ));
+        assert_eq!(exact.parsed_positions, Vec::new());
+        assert_eq!(exact.positions[0], Vec3::new(0.5, -0.25, 0.125));
+    }
 
     #[test]
     fn bad_lines_are_located() {

@@ -1,12 +1,13 @@
 //! A parallel reader for plain OBJ files — only positions (`v x y z`) and faces of plain vertex
 //! numbers (`f 1 2 3 …`, relative ones included), besides comments and ignored keywords — that
-//! gives exactly the mesh tobj gives (fan triangulation, vertices renumbered in order of first use).
+//! gives exactly the mesh tobj gives (fan triangulation, vertices renumbered in order of first use,
+//! positions parsed as `f64`).
 //! Anything else (texture coordinates, normals, groups, materials, `v` with w or colours, `/` in a
 //! face, a malformed or out-of-range number) returns `None`, and tobj reads the file instead, with
 //! its own diagnostics. Large scanned or exported meshes are mostly plain; tobj reads them on one
 //! thread.
 
-use glam::Vec3;
+use glam::DVec3;
 use rayon::prelude::*;
 use std::str::FromStr;
 
@@ -40,13 +41,13 @@ impl Corner {
 /// What one chunk of lines holds.
 #[derive(Default)]
 struct Chunk {
-    positions: Vec<Vec3>,
+    positions: Vec<DVec3>,
     triangles: Vec<[Corner; 3]>,
 }
 
-/// The positions (in order of first use) and triangles of a plain OBJ, or `None` if the file is
-/// not plain or has an error (then tobj, which reports errors, reads it).
-pub fn read(bytes: &[u8]) -> Option<(Vec<Vec3>, Vec<[u32; 3]>)> {
+/// The positions as parsed (in order of first use) and triangles of a plain OBJ, or `None` if the
+/// file is not plain or has an error (then tobj, which reports errors, reads it).
+pub fn read(bytes: &[u8]) -> Option<(Vec<DVec3>, Vec<[u32; 3]>)> {
     let chunks: Vec<Chunk> = line_chunks(bytes, 1 << 20)
         .par_iter()
         .map(|lines| parse_chunk(std::str::from_utf8(lines).ok()?))
@@ -87,7 +88,7 @@ pub fn read(bytes: &[u8]) -> Option<(Vec<Vec3>, Vec<[u32; 3]>)> {
     if !resolved || triangles.is_empty() {
         return None;
     }
-    let all_positions: Vec<Vec3> = chunks.into_iter().flat_map(|c| c.positions).collect();
+    let all_positions: Vec<DVec3> = chunks.into_iter().flat_map(|c| c.positions).collect();
     let positions = renumber_by_first_use(&all_positions, &mut triangles);
     Some((positions, triangles))
 }
@@ -112,7 +113,7 @@ fn line_chunks(bytes: &[u8], size: usize) -> Vec<&[u8]> {
     chunks
 }
 
-/// Parses the lines of one chunk the way tobj does (`split_whitespace`, `f32`/`isize` from_str);
+/// Parses the lines of one chunk the way tobj does (`split_whitespace`, `f64`/`isize` from_str);
 /// `None` on anything outside the plain subset. On ASCII text without vertical tabs, Unicode and
 /// ASCII whitespace are the same characters, so the cheaper ASCII split is used.
 fn parse_chunk(text: &str) -> Option<Chunk> {
@@ -138,14 +139,14 @@ fn parse_lines<'a, W: Iterator<Item = &'a str>>(
         let mut words = split(line);
         match words.next() {
             Some("v") => {
-                let mut xyz = [0f32; 3];
+                let mut xyz = [0f64; 3];
                 for value in &mut xyz {
-                    *value = f32::from_str(words.next()?).ok()?;
+                    *value = f64::from_str(words.next()?).ok()?;
                 }
                 if words.next().is_some() {
                     return None;
                 }
-                chunk.positions.push(Vec3::from_array(xyz));
+                chunk.positions.push(DVec3::from_array(xyz));
             }
             Some("f") => {
                 corners.clear();
@@ -174,7 +175,7 @@ fn parse_lines<'a, W: Iterator<Item = &'a str>>(
 
 /// tobj's numbering, in place: each vertex gets the next index where a triangle first uses it.
 /// Returns the positions in that order.
-fn renumber_by_first_use(positions: &[Vec3], triangles: &mut [[u32; 3]]) -> Vec<Vec3> {
+fn renumber_by_first_use(positions: &[DVec3], triangles: &mut [[u32; 3]]) -> Vec<DVec3> {
     let mut new_index = vec![u32::MAX; positions.len()];
     let mut used = Vec::new();
     for v in triangles.iter_mut().flatten() {
@@ -194,13 +195,13 @@ mod tests {
     use std::io::Write;
 
     /// tobj's positions and triangles of an OBJ text, as our loader merges them.
-    fn tobj_mesh(text: &str) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    fn tobj_mesh(text: &str) -> (Vec<DVec3>, Vec<[u32; 3]>) {
         let mut file = tempfile::NamedTempFile::new().unwrap();
         file.write_all(text.as_bytes()).unwrap();
         let (models, _) = tobj::load_obj(file.path(), &super::super::obj::LOAD_OPTIONS).unwrap();
         assert_eq!(models.len(), 1);
         let mesh = &models[0].mesh;
-        let positions = mesh.positions.chunks(3).map(Vec3::from_slice).collect();
+        let positions = mesh.positions.chunks(3).map(DVec3::from_slice).collect();
         let triangles = mesh.indices.chunks(3).map(|t| [t[0], t[1], t[2]]).collect();
         (positions, triangles)
     }

@@ -226,3 +226,50 @@ fn large_files_of_camera_keys_parsed_in_batches_equal_whole_parses() {
         "{message}"
     );
 }
+
+/// The `f32` of a parsed `f64` is the `f32` parse of the decimal itself ([`positions_from_parsed`]'s
+/// claim), on decimals of 1 to 8 significant digits at every scale and on the shortest decimals of
+/// `f32`s, near halfway points between `f32`s too.
+#[test]
+fn positions_from_parsed_round_as_an_f32_parse_does() {
+    use proptest::test_runner::{RngAlgorithm, TestRng};
+    use rand::RngExt;
+    let mut rng = TestRng::deterministic_rng(RngAlgorithm::ChaCha);
+    let mut decimals = Vec::new();
+    for _ in 0..200_000 {
+        let bits: u64 = rng.random();
+        let digits = 1 + (bits % 8) as u32;
+        let mantissa = (bits >> 8) % 10u64.pow(digits);
+        let exponent = ((bits >> 40) % 80) as i32 - 45;
+        decimals.push(format!("{mantissa}e{exponent}"));
+        let float = f32::from_bits((bits >> 32) as u32 & 0x7f7f_ffff);
+        decimals.push(format!("{float:?}"));
+        // An f32 halfway point, rounded to 8 digits.
+        let halfway = (f64::from(float) + f64::from(float.next_up())) / 2.0;
+        decimals.push(format!("{halfway:.7e}"));
+    }
+    let parsed: Vec<DVec3> = (decimals.iter())
+        .map(|d| DVec3::splat(d.parse().unwrap()))
+        .collect();
+    let (positions, _) = positions_from_parsed(parsed);
+    for (decimal, position) in decimals.iter().zip(positions) {
+        assert_eq!(position.x, decimal.parse::<f32>().unwrap(), "{decimal}");
+    }
+}
+
+/// A mesh keeps no `f64` copy when every parsed position is exactly an `f32`.
+#[test]
+fn exact_positions_are_kept_once() {
+    let exact = vec![
+        DVec3::new(0.5, -3.0, 1e6),
+        DVec3::new(0.1f32 as f64, 0.0, -0.0),
+    ];
+    let (positions, parsed) = positions_from_parsed(exact);
+    assert_eq!(
+        positions,
+        [Vec3::new(0.5, -3.0, 1e6), Vec3::new(0.1, 0.0, -0.0)]
+    );
+    assert!(parsed.is_empty());
+    let (_, parsed) = positions_from_parsed(vec![DVec3::new(0.1, 0.0, 0.0)]);
+    assert_eq!(parsed, [DVec3::new(0.1, 0.0, 0.0)]);
+}

@@ -715,6 +715,7 @@ pub(super) fn builtin_mesh(
     Ok(Mesh {
         name: spec.name.clone(),
         positions: geometry.0,
+        parsed_positions: Vec::new(),
         triangles: geometry.1,
         color: Vec3::splat(0.8),
         triangle_colors: Vec::new(),
