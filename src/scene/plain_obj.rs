@@ -88,8 +88,9 @@ pub fn read(bytes: &[u8]) -> Option<(Vec<DVec3>, Vec<[u32; 3]>)> {
     if !resolved || triangles.is_empty() {
         return None;
     }
-    let all_positions: Vec<DVec3> = chunks.into_iter().flat_map(|c| c.positions).collect();
-    let positions = renumber_by_first_use(&all_positions, &mut triangles);
+    // Each chunk's positions, its corners dropped (no file-sized copy of the positions is made).
+    let positions: Vec<Vec<DVec3>> = chunks.into_iter().map(|c| c.positions).collect();
+    let positions = renumber_by_first_use(&positions, &starts, &mut triangles);
     Some((positions, triangles))
 }
 
@@ -174,15 +175,22 @@ fn parse_lines<'a, W: Iterator<Item = &'a str>>(
 }
 
 /// tobj's numbering, in place: each vertex gets the next index where a triangle first uses it.
-/// Returns the positions in that order.
-fn renumber_by_first_use(positions: &[DVec3], triangles: &mut [[u32; 3]]) -> Vec<DVec3> {
-    let mut new_index = vec![u32::MAX; positions.len()];
+/// Returns the positions in that order, from each chunk's `positions` (chunk `c`'s first vertex
+/// being vertex `starts[c]`).
+fn renumber_by_first_use(
+    positions: &[Vec<DVec3>],
+    starts: &[usize],
+    triangles: &mut [[u32; 3]],
+) -> Vec<DVec3> {
+    let total = positions.iter().map(Vec::len).sum();
+    let mut new_index = vec![u32::MAX; total];
     let mut used = Vec::new();
     for v in triangles.iter_mut().flatten() {
         let old = *v as usize;
         if new_index[old] == u32::MAX {
             new_index[old] = used.len() as u32;
-            used.push(positions[old]);
+            let chunk = starts.partition_point(|&start| start <= old) - 1;
+            used.push(positions[chunk][old - starts[chunk]]);
         }
         *v = new_index[old];
     }
