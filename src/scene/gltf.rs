@@ -1161,6 +1161,7 @@ fn mesh(
     let mut mesh = Mesh {
         name,
         positions: Vec::with_capacity(vertices),
+        parsed_positions: Vec::new(),
         triangles: Vec::with_capacity(triangles),
         color: Vec3::splat(0.8),
         triangle_colors: Vec::with_capacity(triangles),
@@ -1693,6 +1694,7 @@ pub fn baked_mesh(
     let mut mesh = Mesh {
         name: name.to_string(),
         positions: Vec::with_capacity(vertices),
+        parsed_positions: Vec::new(),
         triangles: Vec::with_capacity(triangles),
         color: Vec3::ONE,
         triangle_colors: Vec::with_capacity(triangles),
