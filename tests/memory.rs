@@ -377,3 +377,77 @@ fn a_crop_is_estimated_by_its_own_pixels() {
     let band = estimate(["32768", "8192"], &["--tile", "4095/4096"]);
     assert_eq!(band, estimate(["32768", "2"], &[]));
 }
+
+/// A scene of a built-in sphere of `segments`, placed by `instances` (TOML `[[instance]]` tables).
+fn sphere_scene(segments: u32, instances: &str) -> String {
+    format!(
+        "[camera]\nposition = [0, 0, 40]\n[image]\nwidth = 64\nheight = 48\n\
+         [[mesh]]\nname = \"s\"\nbuiltin = \"sphere\"\nsegments = {segments}\n{instances}"
+    )
+}
+
+#[test]
+fn an_inversion_is_refused_before_it_makes_more_than_the_limit_leaves_room_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let inverted = |tolerance: &str| {
+        format!(
+            "[[instance]]\nmesh = \"s\"\n\
+             inversion = {{ center = [0, 0, 1.5], radius = 1.0, tolerance = {tolerance} }}\n"
+        )
+    };
+    // 2.1M triangles that need no subdivision, and 2 that need millions.
+    fs::write(
+        dir.path().join("s.toml"),
+        sphere_scene(1448, &inverted("10.0")),
+    )
+    .unwrap();
+    let plane = "[camera]\nposition = [0, 3, 6]\nlook_at = [0, 0, 0]\n\
+                 [[mesh]]\nname = \"s\"\nbuiltin = \"plane\"\n";
+    fs::write(
+        dir.path().join("p.toml"),
+        format!("{plane}{}", inverted("3e-6")),
+    )
+    .unwrap();
+    for scene in ["s.toml", "p.toml"] {
+        let args = [
+            "render",
+            scene,
+            "-q",
+            "-o",
+            "s.exr",
+            "--memory-limit",
+            "0.1",
+        ];
+        let run = measured(dir.path(), &args);
+        let says = "triangles that the memory limit of 0.10 GiB leaves room for";
+        assert_refused_within(&run, gib(0.1), "instance[0].inversion.tolerance", says);
+    }
+}
+
+#[test]
+fn instances_with_the_same_inversion_of_a_mesh_share_one_inverted_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let instance = |k: usize| {
+        format!(
+            "[[instance]]\nmesh = \"s\"\ntranslation = [{}, {}, 0]\n\
+             inversion = {{ center = [0, 0, 1.5], radius = 1.0, tolerance = 1e-4 }}\n",
+            k % 20,
+            k / 20
+        )
+    };
+    let stats = |instances: usize| {
+        let all: String = (0..instances).map(instance).collect();
+        fs::write(dir.path().join("s.toml"), sphere_scene(32, &all)).unwrap();
+        let args = ["render", "s.toml", "-q", "-o", "s.exr", "--stats", "s.json"];
+        quatrace_ok(dir.path(), &args);
+        let keys = ["mesh_triangles", "triangles"];
+        let stats = assert_stats_keys(&dir.path().join("s.json"), &keys);
+        keys.map(|key| stats[key].as_u64().unwrap())
+    };
+    let [sphere_and_inverted, inverted] = stats(1);
+    assert!(
+        inverted > 10_000,
+        "{inverted} triangles: the sphere is subdivided"
+    );
+    assert_eq!(stats(200), [sphere_and_inverted, 200 * inverted]);
+}

@@ -71,18 +71,20 @@ fn field_size<T>(_field: fn(&Mesh) -> &Vec<T>) -> u64 {
     std::mem::size_of::<T>() as u64
 }
 
-/// What a mesh of `vertices` and `triangles` takes at most: its positions and triangles with
-/// every per-triangle attribute a mesh can carry (colour, material, corner normals and texture
-/// coordinates).
+/// What the positions and triangles of a mesh of `vertices` and `triangles` take.
+pub(crate) fn geometry_bytes(vertices: u64, triangles: u64) -> u64 {
+    (vertices.saturating_mul(field_size(|m| &m.positions)))
+        .saturating_add(triangles.saturating_mul(field_size(|m| &m.triangles)))
+}
+
+/// What a mesh of `vertices` and `triangles` takes at most: its geometry with every per-triangle
+/// attribute a mesh can carry (colour, material, corner normals and texture coordinates).
 pub(crate) fn mesh_bytes(vertices: u64, triangles: u64) -> u64 {
-    let per_triangle = field_size(|m| &m.triangles)
-        + field_size(|m| &m.triangle_colors)
+    let attributes = field_size(|m| &m.triangle_colors)
         + field_size(|m| &m.surface.triangle_materials)
         + field_size(|m| &m.surface.corner_normals)
         + field_size(|m| &m.surface.corner_uvs);
-    vertices
-        .saturating_mul(field_size(|m| &m.positions))
-        .saturating_add(triangles.saturating_mul(per_triangle))
+    geometry_bytes(vertices, triangles).saturating_add(triangles.saturating_mul(attributes))
 }
 
 #[cfg(test)]
@@ -118,6 +120,7 @@ mod tests {
         assert_eq!(bytes_of(&[0u64; 0], 3), 24);
         // Positions and triangles of 12 bytes, colours 12, materials 4, normals 36, UVs 24.
         assert_eq!(mesh_bytes(1, 0), 12);
+        assert_eq!(geometry_bytes(1, 1), 12 + 12);
         assert_eq!(mesh_bytes(0, 1), 12 + 12 + 4 + 36 + 24);
     }
 }

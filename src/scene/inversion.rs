@@ -30,7 +30,7 @@ pub enum InversionError {
         /// The triangle's index in its mesh.
         triangle: usize,
     },
-    /// The tolerance asks for more triangles than allowed ([`MAX_INVERTED_TRIANGLES`]).
+    /// The tolerance asks for more triangles than allowed.
     TooFine,
 }
 
@@ -91,13 +91,14 @@ impl Inversion {
     /// The mesh subdivided until every edge's image is within the tolerance of its arc, with every
     /// vertex mapped, windings flipped (inversion reverses orientation) and normals mapped, so that
     /// they keep pointing outward. UVs are interpolated and each piece keeps its triangle's
-    /// colour and material.
-    pub fn apply(&self, mesh: &Mesh) -> Result<Mesh, InversionError> {
-        self.apply_within(mesh, MAX_INVERTED_TRIANGLES)
-    }
-
-    /// [`Inversion::apply`], refusing to make more than `max_triangles`.
-    fn apply_within(&self, mesh: &Mesh, max_triangles: usize) -> Result<Mesh, InversionError> {
+    /// colour and material. More than `max_triangles` (which should be at most
+    /// [`MAX_INVERTED_TRIANGLES`]) are refused: at once when the mesh has more, or the estimate
+    /// asks for more, and otherwise as soon as the subdivision makes more.
+    pub fn apply(&self, mesh: &Mesh, max_triangles: usize) -> Result<Mesh, InversionError> {
+        // Every triangle is at least one piece.
+        if mesh.triangles.len() > max_triangles {
+            return Err(InversionError::TooFine);
+        }
         if let Some(triangle) = (0..mesh.triangles.len()).find(|&t| self.touches(mesh, t)) {
             return Err(InversionError::ThroughCenter { triangle });
         }
@@ -450,7 +451,9 @@ mod tests {
             radius: r,
             tolerance: 1e-4,
         };
-        let mesh = inv.apply(&square(h as f32)).unwrap();
+        let mesh = inv
+            .apply(&square(h as f32), MAX_INVERTED_TRIANGLES)
+            .unwrap();
         let sphere_center = DVec3::new(0.0, 0.0, r * r / (2.0 * h));
         for p in &mesh.positions {
             let off = (p.as_dvec3().distance(sphere_center) - r * r / (2.0 * h)).abs();
@@ -509,7 +512,7 @@ mod tests {
                 radius: 2.0,
                 tolerance: 1e-3,
             };
-            let inverted = inv.apply(&cube).unwrap();
+            let inverted = inv.apply(&cube, MAX_INVERTED_TRIANGLES).unwrap();
             assert!(signed_volume(&inverted) > 0.0, "about {center:?}");
             // Vertex normals agree with the faces' orientation.
             if let Some(normals) = inverted.surface.corner_normals.first() {
@@ -526,7 +529,7 @@ mod tests {
             tolerance: 1e-3,
         };
         assert!(matches!(
-            inv.apply(&square(2.0)),
+            inv.apply(&square(2.0), MAX_INVERTED_TRIANGLES),
             Err(InversionError::ThroughCenter { .. })
         ));
         let too_fine = Inversion {
@@ -534,7 +537,12 @@ mod tests {
             radius: 1.0,
             tolerance: 1e-9,
         };
-        let made = too_fine.apply_within(&square(2.0), 10_000);
+        let made = too_fine.apply(&square(2.0), 10_000);
         assert_eq!(made.err(), Some(InversionError::TooFine));
+        // More triangles than allowed to begin with are refused before anything is made.
+        assert_eq!(
+            inv.apply(&square(5.0), 1).err(),
+            Some(InversionError::TooFine)
+        );
     }
 }

@@ -1,6 +1,7 @@
 //! What a TOML scene must be: every value checked (ranges, unit quaternions, paths, budgets) into
 //! the scene's parts, each error naming its field (`instance[3].rotation`).
 
+use super::super::budget::{bytes_of, geometry_bytes, mesh_bytes};
 use super::super::inversion::{Inversion, InversionError, MAX_INVERTED_TRIANGLES};
 use super::super::{
     builtin, obj, InputFile, Instance, InstanceTracks, Key, LoadBudget, Material, Mesh, SceneError,
@@ -424,16 +425,31 @@ pub(super) fn texture_mesh(
             &path,
             format!("the texture of mesh '{}'", mesh.name),
         ));
-        Texture::load(&path).map_err(|e| {
+        let texture = Texture::load_within(&path, cx.budget.remaining()).map_err(|e| {
             cx.error(
                 &field("texture"),
                 format!("cannot read the texture {}: {e}", path.display()),
             )
-        })?
+        })?;
+        let what = "the texture's texels";
+        (cx.budget).reserve(cx.file, field("texture"), what, texture.bytes())?;
+        texture
     };
     let texture = Some(std::sync::Arc::new(texture));
     let (lo, hi) = mesh.bounds();
     let surface = &mut mesh.surface;
+    // What is made below: texture coordinates and materials, for a mesh without them.
+    let made = |made: bool, bytes: u64| if made { bytes } else { 0 };
+    let triangles = mesh.triangles.len() as u64;
+    let bytes = made(
+        surface.corner_uvs.is_empty(),
+        bytes_of(&surface.corner_uvs, triangles),
+    ) + made(
+        surface.materials.is_empty(),
+        bytes_of(&surface.triangle_materials, triangles),
+    );
+    let what = "the texture coordinates and materials of its triangles";
+    (cx.budget).reserve(cx.file, field("texture"), what, bytes)?;
     if surface.materials.is_empty() {
         surface.materials.push(Material::default());
         surface.triangle_materials = vec![0; mesh.triangles.len()];
@@ -670,7 +686,7 @@ pub(super) fn meshes(
 }
 
 pub(super) fn builtin_mesh(
-    cx: &Context,
+    cx: &mut Context,
     prefix: &str,
     spec: &MeshSpec,
     kind: &str,
@@ -701,8 +717,14 @@ pub(super) fn builtin_mesh(
     let geometry = match kind {
         "cube" => builtin::cube(),
         "plane" => builtin::plane(),
-        "sphere" => builtin::sphere(segments, spec.bumpy.unwrap_or(false)),
-        "torus" => builtin::torus(segments, minor_radius as f32),
+        "sphere" => {
+            reserve_round(cx, prefix, kind, segments)?;
+            builtin::sphere(segments, spec.bumpy.unwrap_or(false))
+        }
+        "torus" => {
+            reserve_round(cx, prefix, kind, segments)?;
+            builtin::torus(segments, minor_radius as f32)
+        }
         other => {
             return Err(cx.error(
                 &format!("{prefix}.builtin"),
@@ -722,47 +744,75 @@ pub(super) fn builtin_mesh(
     })
 }
 
+/// Reserves what a built-in sphere or torus of `segments` takes before it is made: both have
+/// `segments` vertices around and at most `max(segments / 2, 3)` rings (the sphere's between its
+/// poles, the torus's around its tube), and two triangles for each vertex of a ring.
+fn reserve_round(
+    cx: &mut Context,
+    prefix: &str,
+    kind: &str,
+    segments: u32,
+) -> Result<(), SceneError> {
+    let rings = u64::from((segments / 2).max(3));
+    let vertices = u64::from(segments) * rings + 2;
+    let bytes = geometry_bytes(vertices, 2 * u64::from(segments) * rings);
+    let what = format!("a built-in {kind} of {segments} segments");
+    (cx.budget).reserve(cx.file, format!("{prefix}.segments"), &what, bytes)
+}
+
 /// The instances of `specs` (in file order, read lazily: batches of a large file are parsed as they
 /// are reached), validated against the meshes.
-/// An instance with an `inversion` gets its own inverted copy of its mesh, added to `meshes`.
+/// An instance with an `inversion` places an inverted copy of its mesh, added to `meshes` once for
+/// each distinct mesh and inversion and shared by the instances that ask for the same.
 pub(super) fn instances(
     cx: &mut Context,
     specs: impl Iterator<Item = Result<InstanceSpec, SceneError>>,
     meshes: &mut Vec<Mesh>,
 ) -> Result<(Vec<Instance>, InstanceTracks), SceneError> {
-    let index: HashMap<String, usize> = (meshes.iter().enumerate())
-        .map(|(i, m)| (m.name.clone(), i))
-        .collect();
-    let mut bounds: Vec<(DVec3, DVec3)> = meshes.iter().map(Mesh::bounds).collect();
+    let mut found = MeshesOf::new(meshes);
     let mut instances = Vec::with_capacity(specs.size_hint().0);
     let mut tracks = Vec::new();
     for (i, spec) in specs.enumerate() {
         let spec = spec?;
-        let mut spec_meshes = MeshesOf {
-            index: &index,
-            meshes,
-            bounds: &mut bounds,
-        };
-        let mesh = spec_meshes.of_instance(cx, i, &spec)?;
-        let (instance, track) = instance(cx, i, spec, mesh, &bounds)?;
+        let mesh = found.of_instance(cx, i, &spec)?;
+        let (instance, track) = instance(cx, i, spec, mesh, &found.bounds)?;
         instances.push(instance);
         tracks.extend(track.map(|track| (i, track)));
     }
     Ok((instances, tracks))
 }
 
-/// The scene's meshes, as instances find them by name (and add inverted copies).
+/// An inversion's centre, radius and tolerance, bit for bit: two inversions of one mesh with the
+/// same make the same mesh.
+type InversionBits = [u64; 5];
+
+/// The scene's meshes, as instances find them by name, with the inverted copies they add.
 pub(super) struct MeshesOf<'a> {
-    pub(super) index: &'a HashMap<String, usize>,
-    pub(super) meshes: &'a mut Vec<Mesh>,
-    pub(super) bounds: &'a mut Vec<(DVec3, DVec3)>,
+    index: HashMap<String, usize>,
+    meshes: &'a mut Vec<Mesh>,
+    /// Each mesh's bounds.
+    bounds: Vec<(DVec3, DVec3)>,
+    /// The inverted copy of each mesh and inversion made so far.
+    inverted: HashMap<(usize, InversionBits), usize>,
 }
 
-impl MeshesOf<'_> {
-    /// The mesh instance `i` places: the one it names, or that mesh's inverted copy.
-    pub(super) fn of_instance(
+impl<'a> MeshesOf<'a> {
+    fn new(meshes: &'a mut Vec<Mesh>) -> Self {
+        Self {
+            index: (meshes.iter().enumerate())
+                .map(|(i, m)| (m.name.clone(), i))
+                .collect(),
+            bounds: meshes.iter().map(Mesh::bounds).collect(),
+            meshes,
+            inverted: HashMap::new(),
+        }
+    }
+
+    /// The mesh instance `i` places: the one it names, or that mesh's inverted copy (made by the
+    /// first instance that asks for it).
+    fn of_instance(
         &mut self,
-        cx: &Context,
+        cx: &mut Context,
         i: usize,
         spec: &InstanceSpec,
     ) -> Result<usize, SceneError> {
@@ -788,41 +838,96 @@ impl MeshesOf<'_> {
             radius: cx.positive(&field("inversion.radius"), inversion.radius)?,
             tolerance: cx.positive(&field("inversion.tolerance"), inversion.tolerance)?,
         };
-        let source = &self.meshes[mesh];
-        let mut inverted = inversion.apply(source).map_err(|e| match e {
+        let [x, y, z] = inversion.center.to_array().map(f64::to_bits);
+        let bits = [
+            x,
+            y,
+            z,
+            inversion.radius.to_bits(),
+            inversion.tolerance.to_bits(),
+        ];
+        if let Some(&shared) = self.inverted.get(&(mesh, bits)) {
+            return Ok(shared);
+        }
+        let inverted = inverted_mesh(cx, i, &self.meshes[mesh], &inversion)?;
+        self.bounds.push(inverted.bounds());
+        self.meshes.push(inverted);
+        self.inverted.insert((mesh, bits), self.meshes.len() - 1);
+        Ok(self.meshes.len() - 1)
+    }
+}
+
+/// Bytes that inverting a mesh takes per triangle it makes, at most, while it subdivides: the
+/// pieces of the last round and those done (40 bytes each, in vectors that may have doubled), the
+/// midpoints of the edges examined (about two per piece, in a hash map), the new points, then the
+/// mapped mesh (measured, peak resident memory of the whole load: 188 for a plane subdivided into
+/// 963,790 triangles, 123 for a sphere of 4.2M triangles that needs no subdivision).
+pub(super) const INVERSION_BYTES_PER_TRIANGLE: u64 = 320;
+
+/// `source` inverted by `inversion` for instance `i`: subdivided into no more triangles than
+/// [`MAX_INVERTED_TRIANGLES`] and what the memory limit leaves room for (at
+/// [`INVERSION_BYTES_PER_TRIANGLE`]), refused before it subdivides further, and reserved once made.
+fn inverted_mesh(
+    cx: &mut Context,
+    i: usize,
+    source: &Mesh,
+    inversion: &Inversion,
+) -> Result<Mesh, SceneError> {
+    let field = |name: &str| format!("instance[{i}].{name}");
+    let room = cx.budget.remaining() / INVERSION_BYTES_PER_TRIANGLE;
+    let max_triangles = room.min(MAX_INVERTED_TRIANGLES as u64) as usize;
+    let mut inverted = inversion
+        .apply(source, max_triangles)
+        .map_err(|e| match e {
             InversionError::ThroughCenter { triangle } => cx.error(
                 &field("inversion.center"),
                 format!(
                     "mesh '{}' passes through the inversion centre (its triangle {triangle}): \
-                     its image would reach infinity",
-                    spec.mesh
+                 its image would reach infinity",
+                    source.name
                 ),
+            ),
+            InversionError::TooFine if max_triangles < MAX_INVERTED_TRIANGLES => cx.error(
+                &field("inversion.tolerance"),
+                format!(
+                "inverting mesh '{}' within {:?} needs more than the {max_triangles} triangles \
+                 that the memory limit of {} leaves room for ({INVERSION_BYTES_PER_TRIANGLE} \
+                 bytes each while subdividing; refused before making more): use a larger \
+                 tolerance or raise --memory-limit",
+                source.name,
+                inversion.tolerance,
+                super::super::budget::size(cx.budget.limit)
+            ),
             ),
             InversionError::TooFine => cx.error(
                 &field("inversion.tolerance"),
                 format!(
                     "inverting mesh '{}' within {:?} needs more than {MAX_INVERTED_TRIANGLES} \
-                     triangles: use a larger tolerance",
-                    spec.mesh, inversion.tolerance
+                 triangles: use a larger tolerance",
+                    source.name, inversion.tolerance
                 ),
             ),
         })?;
-        if let Some(p) = (inverted.positions.iter())
-            .find(|p| !p.is_finite() || f64::from(p.abs().max_element()) > MAX_COORDINATE)
-        {
-            return Err(cx.error(
-                &field("inversion"),
-                format!(
-                    "the inverted mesh '{}' reaches {p}, beyond the supported coordinate                      magnitude {MAX_COORDINATE:e}: it passes too near the centre",
-                    spec.mesh
-                ),
-            ));
-        }
-        inverted.name = format!("{} inverted by instance[{i}]", source.name);
-        self.bounds.push(inverted.bounds());
-        self.meshes.push(inverted);
-        Ok(self.meshes.len() - 1)
+    if let Some(p) = (inverted.positions.iter())
+        .find(|p| !p.is_finite() || f64::from(p.abs().max_element()) > MAX_COORDINATE)
+    {
+        return Err(cx.error(
+            &field("inversion"),
+            format!(
+                "the inverted mesh '{}' reaches {p}, beyond the supported coordinate magnitude \
+                 {MAX_COORDINATE:e}: it passes too near the centre",
+                source.name
+            ),
+        ));
     }
+    inverted.name = format!("{} inverted by instance[{i}]", source.name);
+    let bytes = mesh_bytes(
+        inverted.positions.len() as u64,
+        inverted.triangles.len() as u64,
+    );
+    cx.budget
+        .reserve(cx.file, field("inversion"), "the inverted mesh", bytes)?;
+    Ok(inverted)
 }
 
 pub(super) fn instance(
