@@ -451,3 +451,26 @@ fn instances_with_the_same_inversion_of_a_mesh_share_one_inverted_mesh() {
     );
     assert_eq!(stats(200), [sphere_and_inverted, 200 * inverted]);
 }
+
+#[test]
+fn camera_keys_in_an_inline_array_load_within_ten_times_their_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene = String::from(
+        "[[mesh]]\nname = \"c\"\nbuiltin = \"cube\"\n[[instance]]\nmesh = \"c\"\n\
+         [camera]\nposition = [0, 0, 5]\nkeyframes = [\n",
+    );
+    for k in 0..100_000 {
+        scene += &format!(
+            "  {{ frame = {k}, position = [0.0, 0.0, {:.6}] }},\n",
+            5.0 + k as f64 * 1e-5
+        );
+    }
+    scene += "]\n";
+    fs::write(dir.path().join("k.toml"), &scene).unwrap();
+    let args = [
+        "render", "k.toml", "-q", "-o", "k.exr", "--width", "32", "--height", "24",
+    ];
+    let run = measured(dir.path(), &args);
+    assert!(run.success, "{}", run.stderr);
+    assert_within(&run, 10 * scene.len() as u64);
+}

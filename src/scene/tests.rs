@@ -143,13 +143,14 @@ fn errors_name_file_and_field() {
     }
 }
 
-/// A file large enough to have its `[[instance]]` tables parsed in batches gives exactly the scene
-/// of the same instances as one inline array (which is parsed whole), key frames and all; and an
-/// error deep in it keeps its line, column and instance index.
+/// A file large enough to have its `[[instance]]` tables (or the elements of its inline array)
+/// parsed in batches gives exactly the scene of the same instances as one inline array under a
+/// quoted key (which is parsed whole), key frames and all; and an error deep in it keeps its line,
+/// column and instance index.
 #[test]
 fn large_files_parsed_in_batches_equal_whole_parses() {
     let count = 20_000;
-    let (mut tables, mut inline) = (String::from(CUBE), String::from("instance = [\n"));
+    let (mut tables, mut inline) = (String::from(CUBE), String::from("\"instance\" = [\n"));
     for k in 0..count {
         let t = format!("[{}.5, {}, -{}]", k % 97, k % 13, k / 97);
         tables += &format!(
@@ -169,10 +170,22 @@ fn large_files_parsed_in_batches_equal_whole_parses() {
     inline += CUBE;
     tables += "[camera]\nposition = [0, 0, 50]\n";
     assert!(tables.len() > super::toml_batches::SPLIT_ABOVE_BYTES);
-    assert!(super::toml_batches::tables(&inline, "instance").is_none());
+    let unquoted = inline.replacen("\"instance\"", "instance", 1);
+    let batched_inline = super::toml_batches::split(&unquoted, "instance").unwrap();
+    assert_eq!(batched_inline.blocks.len(), count);
+    assert!(super::toml_batches::split(&inline, "instance")
+        .unwrap()
+        .blocks
+        .is_empty());
     let (batched, whole) = (parse(&tables).unwrap(), parse(&inline).unwrap());
     assert_eq!(batched.instances.len(), count);
     assert_eq!(batched.instances, whole.instances);
+    let batched_inline = parse(&unquoted).unwrap();
+    assert_eq!(batched_inline.instances, whole.instances);
+    assert_eq!(
+        format!("{:?}", batched_inline.animation),
+        format!("{:?}", whole.animation)
+    );
     assert_eq!(batched.animation.instances.len(), 20);
     assert_eq!(
         format!("{:?}", batched.animation),
@@ -200,11 +213,13 @@ fn large_files_parsed_in_batches_equal_whole_parses() {
     assert!(message.contains("instance[17000].mesh"), "{message}");
 }
 
-/// Camera key frames of a large file, parsed in batches, equal the same keys as an inline array.
+/// Camera key frames of a large file, tables or an inline array, parsed in batches, equal the same
+/// keys as an inline array under a quoted key (parsed whole); an error in either keeps its line
+/// and column.
 #[test]
 fn large_files_of_camera_keys_parsed_in_batches_equal_whole_parses() {
     let mut tables = format!("{CUBE}[[instance]]\nmesh = \"c\"\n[camera]\nposition = [0, 0, 5]\n");
-    let mut inline = tables.clone() + "keyframes = [\n";
+    let mut inline = tables.clone() + "\"keyframes\" = [\n";
     for k in 0..30_000 {
         let p = format!("[{}, 0.5, 5]", k % 7);
         tables += &format!("[[camera.keyframes]]\nframe = {k}\nposition = {p}\n");
@@ -212,17 +227,26 @@ fn large_files_of_camera_keys_parsed_in_batches_equal_whole_parses() {
     }
     inline += "]\n";
     assert!(tables.len() > super::toml_batches::SPLIT_ABOVE_BYTES);
+    let unquoted = inline.replacen("\"keyframes\"", "keyframes", 1);
     let (batched, whole) = (parse(&tables).unwrap(), parse(&inline).unwrap());
     assert_eq!(batched.animation.frames(), Some((0.0, 29_999.0)));
-    assert_eq!(
-        format!("{:?}", batched.animation),
-        format!("{:?}", whole.animation)
-    );
-    let bad = tables.replacen("frame = 20000\n", "frame = \"x\"\n", 1);
-    let line = bad[..bad.find("\"x\"").unwrap()].matches('\n').count() + 1;
-    let message = parse(&bad).unwrap_err().to_string();
-    assert!(
-        message.contains(&format!("line {line}, column 9")),
-        "{message}"
-    );
+    let batched_inline = parse(&unquoted).unwrap();
+    for scene in [&batched, &batched_inline] {
+        assert_eq!(
+            format!("{:?}", scene.animation),
+            format!("{:?}", whole.animation)
+        );
+    }
+    for (text, bad_key, column) in [
+        (&tables, "frame = 20000\n", 9),
+        (&unquoted, "{ frame = 20000,", 13),
+    ] {
+        let bad = text.replacen(bad_key, &bad_key.replace("20000", "\"x\""), 1);
+        let line = bad[..bad.find("\"x\"").unwrap()].matches('\n').count() + 1;
+        let message = parse(&bad).unwrap_err().to_string();
+        assert!(
+            message.contains(&format!("line {line}, column {column}")),
+            "{message}"
+        );
+    }
 }

@@ -34,14 +34,14 @@ pub(in crate::scene) fn parse(
     mut budget: LoadBudget,
     gltf_flags: &GltfOptions,
 ) -> Result<Scene, SceneError> {
-    // A large file's [[instance]] and [[camera.keyframes]] tables are parsed in batches, after the
-    // rest (toml_batches).
+    // A large file's instances and camera keys ([[instance]] and [[camera.keyframes]] tables, or
+    // the elements of an inline array) are parsed in batches, after the rest (toml_batches).
     let large = text.len() > toml_batches::SPLIT_ABOVE_BYTES;
     let split = |name| {
         large
-            .then(|| toml_batches::tables(text, name))
+            .then(|| toml_batches::split(text, name))
             .flatten()
-            .filter(|blocks| !blocks.is_empty())
+            .filter(|items| !items.blocks.is_empty())
     };
     let [instance_blocks, key_blocks] = toml_batches::BATCHED.map(split);
     let per_byte = if instance_blocks.is_some() || key_blocks.is_some() {
@@ -56,14 +56,13 @@ pub(in crate::scene) fn parse(
         let mut blocks: Vec<_> = instance_blocks
             .iter()
             .chain(&key_blocks)
-            .flatten()
-            .cloned()
+            .flat_map(|items| items.blocks.iter().cloned())
             .collect();
         blocks.sort_by_key(|b| b.start);
         let rest = toml_batches::without(text, &blocks);
         toml::from_str(&rest).map_err(|e| toml_error(file, &rest, &e))?
     };
-    if let Some(blocks) = &key_blocks {
+    if let Some(items) = &key_blocks {
         let Some(camera) = spec.camera.as_mut() else {
             return Err(SceneError::new(
                 file,
@@ -71,8 +70,8 @@ pub(in crate::scene) fn parse(
                 "[[camera.keyframes]] need a [camera] table",
             ));
         };
-        let mut keys = Vec::new();
-        for batch in toml_batches::batches(text, blocks, |b: CameraKeyBatch| b.camera.keyframes) {
+        let mut keys = Vec::with_capacity(items.blocks.len());
+        for batch in toml_batches::batches(text, items, |b: CameraKeyBatch| b.camera.keyframes) {
             keys.extend(batch.map_err(|e| toml_error_at(file, text, e.offset, &e.error))?);
         }
         camera.keyframes = Some(keys);
@@ -105,8 +104,8 @@ pub(in crate::scene) fn parse(
             std::mem::take(&mut spec.instance).into_iter().map(Ok),
             &mut meshes,
         )?,
-        Some(blocks) => {
-            let tables = toml_batches::batches(text, blocks, |b: InstanceBatch| b.instance);
+        Some(items) => {
+            let tables = toml_batches::batches(text, items, |b: InstanceBatch| b.instance);
             let specs = tables.flat_map(|batch| match batch {
                 Ok(specs) => specs.into_iter().map(Ok).collect::<Vec<_>>(),
                 Err(e) => vec![Err(toml_error_at(file, text, e.offset, &e.error))],
