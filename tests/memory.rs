@@ -135,7 +135,13 @@ fn write_sparse(path: &Path, offset: u64, bytes: &[u8], length: u64) {
 #[test]
 fn a_texture_is_refused_from_its_header_when_decoding_it_would_pass_the_limit() {
     let dir = tempfile::tempdir().unwrap();
-    fs::write(dir.path().join("t.bin"), triangle_bytes()).unwrap();
+    let mut bin = triangle_bytes();
+    bin.extend(
+        [0.0f32, 0.0, 1.0, 0.0, 0.0, 1.0]
+            .iter()
+            .flat_map(|f| f.to_le_bytes()),
+    );
+    fs::write(dir.path().join("t.bin"), &bin).unwrap();
     // A 1-bit PNG of 8192 × 4096 black texels: 1.1 MB of file, 384 MiB of linear texels.
     let (width, height) = (8192, 4096);
     let mut encoder = png::Encoder::new(
@@ -150,7 +156,13 @@ fn a_texture_is_refused_from_its_header_when_decoding_it_would_pass_the_limit() 
         .write_image_data(&vec![0; (width / 8 * height) as usize])
         .unwrap();
     writer.finish().unwrap();
-    let mut doc = triangle_gltf("t.bin", 36, 0);
+    let mut doc = triangle_gltf("t.bin", bin.len() as u64, 0);
+    let uvs = serde_json::json!({"buffer": 0, "byteOffset": 36, "byteLength": 24});
+    doc["bufferViews"].as_array_mut().unwrap().push(uvs);
+    let uvs =
+        serde_json::json!({"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC2"});
+    doc["accessors"].as_array_mut().unwrap().push(uvs);
+    doc["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = 1.into();
     doc["materials"] =
         serde_json::json!([{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]);
     doc["meshes"][0]["primitives"][0]["material"] = 0.into();
@@ -174,7 +186,7 @@ fn a_texture_is_refused_from_its_header_when_decoding_it_would_pass_the_limit() 
     args[6] = "1";
     args.extend(["--stats", "t.json"]);
     let run = measured(dir.path(), &args);
-    assert!(run.success, "{}", run.stderr);
+    assert!(run.success && run.stderr.is_empty(), "{}", run.stderr);
     let stats = assert_stats_keys(&dir.path().join("t.json"), &["memory_estimate_mib"]);
     let texels_mib = (width * height * 12) as f64 / (1 << 20) as f64;
     assert!(stats["memory_estimate_mib"].as_f64().unwrap() > texels_mib);
