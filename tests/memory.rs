@@ -56,6 +56,7 @@ struct Measured {
 
 /// Runs `quatrace` with `args` in `dir`, measuring the child's own peak resident memory
 /// (`ru_maxrss` from `wait4`, which reaps it).
+#[allow(clippy::zombie_processes)] // wait4 reaps the child
 fn measured(dir: &Path, args: &[&str]) -> Measured {
     use std::io::Read;
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_quatrace"))

@@ -186,7 +186,7 @@ pub fn load(
             animation.instances.push((i, track));
         }
     }
-    for warning in unknown_extensions(&root) {
+    for warning in unknown_extensions(root) {
         warnings.push(format!("{}: {warning}", path.display()));
     }
     let bounds = world_bounds(&meshes, &instances);
