@@ -55,8 +55,10 @@ pub(super) struct SceneArgs {
     #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = finite)]
     pub(super) frame: Option<f64>,
 
-    /// Refuse to start when the estimated memory (meshes, BVH, raster triangles, images) exceeds
-    /// this many GiB [default: three quarters of the machine's physical memory].
+    /// Refuse to start when the estimated memory (meshes, textures, key frames, BVH, raster
+    /// triangles, images of the --crop or --tile window) exceeds this many GiB; while loading,
+    /// each file, texture, buffer, mesh, track and inversion is reserved against it before it is
+    /// read or made [default: three quarters of the machine's physical memory].
     #[arg(long, value_name = "GiB", value_parser = positive)]
     pub(super) memory_limit: Option<f64>,
 
