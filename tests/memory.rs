@@ -466,24 +466,29 @@ fn instances_with_the_same_inversion_of_a_mesh_share_one_inverted_mesh() {
 }
 
 #[test]
-fn camera_keys_in_an_inline_array_load_within_ten_times_their_bytes() {
+fn keys_in_an_inline_array_load_within_ten_times_their_bytes() {
     let dir = tempfile::tempdir().unwrap();
-    let mut scene = String::from(
-        "[[mesh]]\nname = \"c\"\nbuiltin = \"cube\"\n[[instance]]\nmesh = \"c\"\n\
-         [camera]\nposition = [0, 0, 5]\nkeyframes = [\n",
-    );
-    for k in 0..100_000 {
-        scene += &format!(
-            "  {{ frame = {k}, position = [0.0, 0.0, {:.6}] }},\n",
-            5.0 + k as f64 * 1e-5
-        );
+    let scene = "[[mesh]]\nname = \"c\"\nbuiltin = \"cube\"\n[[instance]]\nmesh = \"c\"\n\
+                 [camera]\nposition = [0, 0, 5]\n";
+    // 10⁵ keys of the camera, or of the instance (5.5 MB each).
+    for (object, position) in [
+        ("[camera]\n", "position"),
+        ("[[instance]]\n", "translation"),
+    ] {
+        let mut text = scene.replacen(object, &format!("{object}keyframes = [\n"), 1);
+        let keys: String = (0..100_000)
+            .map(|k| {
+                let z = 5.0 + k as f64 * 1e-5;
+                format!("  {{ frame = {k}, {position} = [0.0, 0.0, {z:.6}] }},\n")
+            })
+            .collect();
+        text = text.replacen("keyframes = [\n", &format!("keyframes = [\n{keys}]\n"), 1);
+        fs::write(dir.path().join("k.toml"), &text).unwrap();
+        let args = [
+            "render", "k.toml", "-q", "-o", "k.exr", "--width", "32", "--height", "24",
+        ];
+        let run = measured(dir.path(), &args);
+        assert!(run.success, "{}", run.stderr);
+        assert_within(&run, 10 * text.len() as u64);
     }
-    scene += "]\n";
-    fs::write(dir.path().join("k.toml"), &scene).unwrap();
-    let args = [
-        "render", "k.toml", "-q", "-o", "k.exr", "--width", "32", "--height", "24",
-    ];
-    let run = measured(dir.path(), &args);
-    assert!(run.success, "{}", run.stderr);
-    assert_within(&run, 10 * scene.len() as u64);
 }

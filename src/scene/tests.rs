@@ -250,3 +250,51 @@ fn large_files_of_camera_keys_parsed_in_batches_equal_whole_parses() {
         );
     }
 }
+
+/// The key frames of an `[[instance]]` table larger than a batch, as `[[instance.keyframes]]`
+/// tables or an inline array, are parsed in batches of their own and equal the same keys under a
+/// quoted key (parsed whole with their table); an error among them keeps its line and column, and
+/// a bad key its index.
+#[test]
+fn the_keys_of_a_large_instance_parsed_in_batches_equal_whole_parses() {
+    let head = format!("{CUBE}[camera]\nposition = [0, 0, 50]\n[[instance]]\nmesh = \"c\"\n");
+    let second = "[[instance]]\nmesh = \"c\"\ntranslation = [2, 0, 0]\n";
+    let (mut tables, mut inline) = (head.clone(), head + "keyframes = [\n");
+    for k in 0..30_000 {
+        let t = format!("[{}, 0.5, {}]", k % 7, k % 3);
+        tables += &format!("[[instance.keyframes]]\nframe = {k}\ntranslation = {t}\n");
+        inline += &format!("  {{ frame = {k}, translation = {t} }},\n");
+    }
+    tables += second;
+    inline += "]\n";
+    inline += second;
+    assert!(tables.len() > super::toml_batches::SPLIT_ABOVE_BYTES);
+    let whole = parse(&inline.replacen("keyframes = [", "\"keyframes\" = [", 1)).unwrap();
+    assert_eq!(whole.animation.frames(), Some((0.0, 29_999.0)));
+    for text in [&tables, &inline] {
+        let batched = parse(text).unwrap();
+        assert_eq!(batched.instances, whole.instances);
+        assert_eq!(
+            format!("{:?}", batched.animation),
+            format!("{:?}", whole.animation)
+        );
+    }
+    for (text, bad_key, column) in [
+        (&tables, "frame = 20000\n", 9),
+        (&inline, "{ frame = 20000,", 13),
+    ] {
+        let bad = text.replacen(bad_key, &bad_key.replace("20000", "\"x\""), 1);
+        let line = bad[..bad.find("\"x\"").unwrap()].matches('\n').count() + 1;
+        let message = parse(&bad).unwrap_err().to_string();
+        assert!(
+            message.contains(&format!("line {line}, column {column}")),
+            "{message}"
+        );
+        let late = text.replacen(bad_key, &bad_key.replace("20000", "2"), 1);
+        let message = parse(&late).unwrap_err().to_string();
+        assert!(
+            message.contains("instance[0].keyframes[20000].frame"),
+            "{message}"
+        );
+    }
+}

@@ -18,6 +18,7 @@ pub const BATCHED: [&str; 2] = ["instance", "camera.keyframes"];
 const BATCH: usize = 4096;
 
 /// Where a document's items of one name are, to be parsed in batches.
+#[derive(Debug)]
 pub struct Split {
     /// Each item's bytes, in file order: a table from its header to the next header of another
     /// table (its `[name.…]` sub-tables included), or an element of the inline array with the
@@ -240,30 +241,43 @@ pub struct BatchError {
 
 /// The items of `split`, parsed `BATCH` at a time in order as documents of type `B` (which holds
 /// them as the whole file does, e.g. `{ instance: Vec<T> }`), and taken out of each by `items`;
-/// each batch's tree is dropped before the next is made.
+/// each batch's tree is dropped before the next is made. With `sub` (as `instance.keyframes`), an
+/// item larger than [`SPLIT_ABOVE_BYTES`] is parsed without the items of `sub` it holds, which come
+/// beside it, split ([`nested`]) to be parsed in batches of their own.
 pub fn batches<'a, B: DeserializeOwned + 'a, T: 'a>(
     text: &'a str,
     split: &'a Split,
+    sub: Option<&'a str>,
     items: fn(B) -> Vec<T>,
-) -> impl Iterator<Item = Result<Vec<T>, BatchError>> + 'a {
+) -> impl Iterator<Item = Result<Vec<(T, Option<Split>)>, BatchError>> + 'a {
     split.blocks.chunks(BATCH).map(move |chunk| {
         let mut batch = split.inline.clone().unwrap_or_default();
         let mut starts = Vec::with_capacity(chunk.len());
+        let mut inner = Vec::with_capacity(chunk.len());
         for block in chunk {
-            starts.push((batch.len(), block.start));
-            batch.push_str(&text[block.clone()]);
+            let held = sub.and_then(|sub| nested(text, block, sub));
+            // The block, but for each item of `sub` it holds, which keeps only its newlines.
+            let holes = held.iter().flat_map(|h| h.blocks.iter().cloned());
+            let mut at = block.start;
+            for hole in holes.chain([block.end..block.end]) {
+                starts.push((batch.len(), at));
+                batch.push_str(&text[at..hole.start]);
+                batch.extend(text[hole.clone()].matches('\n').map(|_| '\n'));
+                at = hole.end;
+            }
             if split.inline.is_some() && !batch.ends_with(',') {
                 batch.push(',');
             }
             if !batch.ends_with('\n') {
                 batch.push('\n');
             }
+            inner.push(held);
         }
         if split.inline.is_some() {
             batch.push_str("]\n");
         }
         toml::from_str::<B>(&batch)
-            .map(items)
+            .map(|parsed| items(parsed).into_iter().zip(inner).collect())
             .map_err(|error| BatchError {
                 offset: error.span().map(|span| {
                     let k = starts
@@ -275,6 +289,20 @@ pub fn batches<'a, B: DeserializeOwned + 'a, T: 'a>(
                 error,
             })
     })
+}
+
+/// The items of `sub` (dotted, as `instance.keyframes`: the block's `[[instance.keyframes]]`
+/// tables or its inline `keyframes = [ … ]`) that `block` of `text` holds, if it is larger than
+/// [`SPLIT_ABOVE_BYTES`] and holds any, at their places in `text`.
+fn nested(text: &str, block: &Range<usize>, sub: &str) -> Option<Split> {
+    if block.len() <= SPLIT_ABOVE_BYTES {
+        return None;
+    }
+    let mut held = split(&text[block.clone()], sub).filter(|h| !h.blocks.is_empty())?;
+    for item in &mut held.blocks {
+        *item = item.start + block.start..item.end + block.start;
+    }
+    Some(held)
 }
 
 #[cfg(test)]
@@ -409,7 +437,7 @@ mod tests {
             "instance = [\n  { mesh = \"a\" },\n  { mesh = 3 }\n]\n",
         ] {
             let items = split(text, "instance").unwrap();
-            let mut parsed = batches(text, &items, |b: Batch| b.instance);
+            let mut parsed = batches(text, &items, None, |b: Batch| b.instance);
             let error = parsed.next().unwrap().unwrap_err();
             let offset = error.offset.unwrap();
             assert_eq!(&text[offset..offset + 1], "3", "{text}");

@@ -70,10 +70,7 @@ pub(in crate::scene) fn parse(
                 "[[camera.keyframes]] need a [camera] table",
             ));
         };
-        let mut keys = Vec::with_capacity(items.blocks.len());
-        for batch in toml_batches::batches(text, items, |b: CameraKeyBatch| b.camera.keyframes) {
-            keys.extend(batch.map_err(|e| toml_error_at(file, text, e.offset, &e.error))?);
-        }
+        let keys = all_items(file, text, items, |b: CameraKeyBatch| b.camera.keyframes)?;
         camera.keyframes = Some(keys);
     }
     let mut cx = Context {
@@ -105,9 +102,12 @@ pub(in crate::scene) fn parse(
             &mut meshes,
         )?,
         Some(items) => {
-            let tables = toml_batches::batches(text, items, |b: InstanceBatch| b.instance);
+            let keys = Some("instance.keyframes");
+            let tables = toml_batches::batches(text, items, keys, |b: InstanceBatch| b.instance);
             let specs = tables.flat_map(|batch| match batch {
-                Ok(specs) => specs.into_iter().map(Ok).collect::<Vec<_>>(),
+                Ok(specs) => (specs.into_iter())
+                    .map(|(spec, keys)| with_keys(file, text, spec, keys))
+                    .collect::<Vec<_>>(),
                 Err(e) => vec![Err(toml_error_at(file, text, e.offset, &e.error))],
             });
             instances(&mut cx, specs, &mut meshes)?
@@ -163,6 +163,39 @@ pub(in crate::scene) fn parse(
     // An animated scene starts at frame 0 (a key-less object keeps its static pose).
     scene.set_frame(0.0);
     Ok(scene)
+}
+
+/// Every item of `split`, parsed in batches as documents of type `B` and taken out of each by
+/// `items` ([`toml_batches::batches`]); errors are located in `text`.
+fn all_items<B: serde::de::DeserializeOwned, T>(
+    file: &Path,
+    text: &str,
+    split: &toml_batches::Split,
+    items: fn(B) -> Vec<T>,
+) -> Result<Vec<T>, SceneError> {
+    let mut all = Vec::with_capacity(split.blocks.len());
+    for batch in toml_batches::batches(text, split, None, items) {
+        let batch = batch.map_err(|e| toml_error_at(file, text, e.offset, &e.error))?;
+        all.extend(batch.into_iter().map(|(item, _)| item));
+    }
+    Ok(all)
+}
+
+/// `spec` with the key frames of its large `[[instance]]` table, which were left out of its batch
+/// (`keys`), parsed in batches of their own.
+fn with_keys(
+    file: &Path,
+    text: &str,
+    mut spec: InstanceSpec,
+    keys: Option<toml_batches::Split>,
+) -> Result<InstanceSpec, SceneError> {
+    if let Some(keys) = keys {
+        let keys = all_items(file, text, &keys, |b: InstanceKeyBatch| {
+            b.instance.keyframes
+        })?;
+        spec.keyframes = Some(keys);
+    }
+    Ok(spec)
 }
 
 /// The `[gltf]` file's scene, read with the table's `camera` and `fps` (the command line's

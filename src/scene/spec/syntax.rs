@@ -66,6 +66,19 @@ pub(super) struct InstanceBatch {
     pub(super) instance: Vec<InstanceSpec>,
 }
 
+/// A batch of the key frames of a large `[[instance]]` table (`toml_batches`).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct InstanceKeyBatch {
+    pub(super) instance: InstanceKeys,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct InstanceKeys {
+    pub(super) keyframes: Vec<InstanceKeySpec>,
+}
+
 /// A batch of a large file's `[[camera.keyframes]]` tables (`toml_batches`).
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
