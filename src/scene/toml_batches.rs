@@ -259,7 +259,7 @@ pub fn batches<'a, B: DeserializeOwned + 'a, T: 'a>(
             // The block, but for each item of `sub` it holds, which keeps only its newlines.
             let holes = held.iter().flat_map(|h| h.blocks.iter().cloned());
             let mut at = block.start;
-            for hole in holes.chain([block.end..block.end]) {
+            for hole in holes.chain(std::iter::once(block.end..block.end)) {
                 starts.push((batch.len(), at));
                 batch.push_str(&text[at..hole.start]);
                 batch.extend(text[hole.clone()].matches('\n').map(|_| '\n'));
