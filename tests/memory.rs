@@ -59,13 +59,18 @@ struct Measured {
 #[allow(clippy::zombie_processes)] // wait4 reaps the child
 fn measured(dir: &Path, args: &[&str]) -> Measured {
     use std::io::Read;
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_quatrace"))
+    use std::os::unix::process::CommandExt;
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_quatrace"));
+    command
         .args(args)
         .current_dir(dir)
         .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("the quatrace binary runs");
+        .stderr(std::process::Stdio::piped());
+    // A hook before exec makes the standard library fork rather than vfork, so that the child's
+    // `ru_maxrss` starts from this process's current resident memory (a few MiB), not from its
+    // peak (which exec would carry over into the child's).
+    unsafe { command.pre_exec(|| Ok(())) };
+    let mut child = command.spawn().expect("the quatrace binary runs");
     let mut stderr = String::new();
     (child.stderr.take().unwrap())
         .read_to_string(&mut stderr)
@@ -73,10 +78,12 @@ fn measured(dir: &Path, args: &[&str]) -> Measured {
     let (mut status, mut usage) = (0, unsafe { std::mem::zeroed::<libc::rusage>() });
     let pid = child.id() as libc::pid_t;
     assert_eq!(unsafe { libc::wait4(pid, &mut status, 0, &mut usage) }, pid);
+    let peak = usage.ru_maxrss as u64 * 1024;
+    eprintln!("quatrace {}: peak {} MiB", args.join(" "), peak >> 20);
     Measured {
         success: libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0,
         stderr,
-        peak: usage.ru_maxrss as u64 * 1024,
+        peak,
     }
 }
 
@@ -491,4 +498,72 @@ fn keys_in_an_inline_array_load_within_ten_times_their_bytes() {
         assert!(run.success, "{}", run.stderr);
         assert_within(&run, 10 * text.len() as u64);
     }
+}
+
+#[test]
+fn each_node_is_placed_once_and_a_deep_hierarchy_costs_no_memory_per_level() {
+    let dir = tempfile::tempdir().unwrap();
+    fs::write(dir.path().join("t.bin"), triangle_bytes()).unwrap();
+    let write = |name: &str, nodes: String, roots: Vec<usize>| {
+        let mut doc = triangle_gltf("t.bin", 36, 0);
+        doc["nodes"] = serde_json::json!([]);
+        doc["scenes"][0]["nodes"] = roots.into();
+        doc.as_object_mut().unwrap().remove("cameras");
+        let text = doc
+            .to_string()
+            .replacen("\"nodes\":[]", &format!("\"nodes\":[{nodes}]"), 1);
+        fs::write(dir.path().join(name), text).unwrap();
+    };
+    // 20 nodes each naming the next twice: 2²⁰ paths to the last in 1 kB.
+    let twice: String = (1..=20)
+        .map(|n| format!("{{\"children\":[{n},{n}]}},"))
+        .collect();
+    write("twice.gltf", twice + "{\"mesh\":0}", vec![0]);
+    let args = [
+        "render",
+        "twice.gltf",
+        "-q",
+        "-o",
+        "n.exr",
+        "--memory-limit",
+        "0.1",
+    ];
+    let run = measured(dir.path(), &args);
+    assert_refused_within(&run, gib(0.1), "nodes[20]", "is reached a second time");
+    // 100 chains of 1000 nodes, each with the mesh a step along its parent's: 10⁵ instances 1 to
+    // 1000 nodes deep, in 6 MB (written as text: this process stays small).
+    let chains: Vec<String> = (0..100_000)
+        .map(|n| {
+            let translation = match n % 1000 {
+                0 => format!("[0,{},0]", n / 500),
+                _ => "[1.5,0,0]".to_string(),
+            };
+            let children = match n % 1000 {
+                999 => String::new(),
+                _ => format!(",\"children\":[{}]", n + 1),
+            };
+            format!("{{\"mesh\":0,\"translation\":{translation}{children}}}")
+        })
+        .collect();
+    write(
+        "chains.gltf",
+        chains.join(","),
+        (0..100).map(|c| c * 1000).collect(),
+    );
+    drop(chains);
+    let args = [
+        "render",
+        "chains.gltf",
+        "-q",
+        "-o",
+        "n.exr",
+        "--memory-limit",
+        "0.1",
+    ];
+    let args = [&args[..], &["--stats", "n.json"]].concat();
+    let run = measured(dir.path(), &args);
+    assert!(run.success, "{}", run.stderr);
+    assert_within(&run, gib(0.1));
+    let stats = assert_stats_keys(&dir.path().join("n.json"), &["instances"]);
+    assert_eq!(stats["instances"], 100_000);
 }

@@ -152,8 +152,11 @@ pub fn load(
         channels(path, &document, &buffers.bytes, &mut warnings, budget)?;
     let mut walk = Walk {
         file: path,
+        budget,
+        visited: vec![false; root.nodes.len()],
+        parents: vec![None; root.nodes.len()],
         instances: Vec::new(),
-        instance_paths: Vec::new(),
+        instance_nodes: Vec::new(),
         cameras: Vec::new(),
         lights: Vec::new(),
         warnings: Vec::new(),
@@ -166,8 +169,9 @@ pub fn load(
         walk.visit(&node, &Placement::IDENTITY)?;
     }
     let Walk {
+        parents,
         instances,
-        instance_paths,
+        instance_nodes,
         cameras,
         lights,
         warnings: walk_warnings,
@@ -177,12 +181,13 @@ pub fn load(
     let animator = Animator {
         file: path,
         nodes: document.nodes().collect(),
+        parents,
         channels: &channels,
         fps: options.fps(),
     };
     let mut animation = Animation::default();
-    for (i, node_path) in instance_paths.iter().enumerate() {
-        if let Some(track) = animator.track(node_path, budget)? {
+    for (i, &node) in instance_nodes.iter().enumerate() {
+        if let Some(track) = animator.track(node, budget)? {
             animation.instances.push((i, track));
         }
     }
@@ -192,8 +197,8 @@ pub fn load(
     let bounds = world_bounds(&meshes, &instances);
     let chosen = choose_camera(path, &document, &cameras, choice)?;
     let (camera, framed_bounds) = match chosen {
-        Some((placement, yfov, aspect, node_path)) => {
-            animation.camera = animator.track(&node_path, budget)?;
+        Some((placement, yfov, aspect, node)) => {
+            animation.camera = animator.track(node, budget)?;
             let (width, height) = size.unwrap_or_else(|| {
                 let aspect = aspect.filter(|a| *a > 0.0).unwrap_or(4.0 / 3.0);
                 (
@@ -388,17 +393,21 @@ struct Animator<'a> {
     file: &'a Path,
     /// The document's nodes, by index.
     nodes: Vec<gltf::Node<'a>>,
+    /// Each node's parent in the scene walked.
+    parents: Vec<Option<usize>>,
     channels: &'a HashMap<usize, NodeChannels>,
     fps: f64,
 }
 
 impl Animator<'_> {
-    /// The track of the object at the end of `path` (node indices from the root): a key at every
-    /// key time of the animated nodes on the path, and at every frame where one of them steps,
-    /// each the world pose composed there; `None` if nothing on the path moves. At those times
-    /// the pose is exactly the file's; between them the track interpolates the composed poses,
-    /// which is the file's too when one node moves and nothing below it is offset.
-    fn track(&self, path: &[usize], budget: &mut LoadBudget) -> Result<Option<Track>, SceneError> {
+    /// The track of the object at `node`: a key at every key time of the animated nodes from the
+    /// scene's root down to it, and at every frame where one of them steps, each the world pose
+    /// composed there; `None` if none of them moves. At those times the pose is exactly the
+    /// file's; between them the track interpolates the composed poses, which is the file's too
+    /// when one node moves and nothing below it is offset.
+    fn track(&self, node: usize, budget: &mut LoadBudget) -> Result<Option<Track>, SceneError> {
+        let path = self.path_to(node);
+        let path = &path[..];
         let animated: Vec<&NodeChannels> =
             path.iter().filter_map(|n| self.channels.get(n)).collect();
         if animated.is_empty() {
@@ -416,9 +425,8 @@ impl Animator<'_> {
             + frames.clone().map_or(0, Iterator::count);
         // The key times gathered, then a key for each distinct one.
         let bytes = (count * (std::mem::size_of::<f64>() + std::mem::size_of::<Key>())) as u64;
-        let object = &self.nodes[*path.last().expect("a path to the object")];
         let what = format!("its animation track of up to {count} keys");
-        budget.reserve(self.file, node_path(object), &what, bytes)?;
+        budget.reserve(self.file, node_path(&self.nodes[node]), &what, bytes)?;
         let mut times = Vec::with_capacity(count);
         for (key_times, _) in &samplers {
             times.extend_from_slice(key_times);
@@ -444,6 +452,14 @@ impl Animator<'_> {
         }
         budget.release(bytes - bytes_of(&keys, keys.len() as u64));
         Ok(Track::new(keys))
+    }
+
+    /// The nodes from the scene's root down to `node`.
+    fn path_to(&self, node: usize) -> Vec<usize> {
+        let mut path: Vec<usize> =
+            std::iter::successors(Some(node), |&n| self.parents[n]).collect();
+        path.reverse();
+        path
     }
 
     /// The whole frames from the first key time of `samplers` (key times, each strictly
@@ -1395,18 +1411,24 @@ fn base_color(material: &gltf::Material) -> Vec3 {
     Vec3::new(r, g, b)
 }
 
-/// A camera node met by the walk: its placement, camera index and nodes from the root down.
-type CameraNode = (Placement, usize, Vec<usize>);
+/// A camera node met by the walk: its placement, camera index and node index.
+type CameraNode = (Placement, usize, usize);
 
-/// The camera looked through: its placement, `yfov`, aspect ratio and nodes from the root down.
-type ChosenCamera = (Placement, f64, Option<f64>, Vec<usize>);
+/// The camera looked through: its placement, `yfov`, aspect ratio and node index.
+type ChosenCamera = (Placement, f64, Option<f64>, usize);
 
 /// The depth-first walk of a scene's nodes.
 struct Walk<'a> {
     file: &'a Path,
+    /// Each instance and camera met is reserved from it.
+    budget: &'a mut LoadBudget,
+    /// Whether each node has been visited (a node has one parent at most).
+    visited: Vec<bool>,
+    /// Each node's parent (`None` for a root, and for the nodes not visited).
+    parents: Vec<Option<usize>>,
     instances: Vec<Instance>,
-    /// Each instance's nodes from the scene's root down.
-    instance_paths: Vec<Vec<usize>>,
+    /// Each instance's node.
+    instance_nodes: Vec<usize>,
     /// Each camera node met.
     cameras: Vec<CameraNode>,
     /// `KHR_lights_punctual` lights placed by their nodes.
@@ -1426,6 +1448,15 @@ impl Walk<'_> {
                 "is its own ancestor (the node graph has a cycle)",
             ));
         }
+        if std::mem::replace(&mut self.visited[node.index()], true) {
+            return Err(error(
+                self.file,
+                &at,
+                "is reached a second time: glTF nodes form trees, in which a node has one parent \
+                 at most and a scene lists only roots",
+            ));
+        }
+        self.parents[node.index()] = self.path.last().copied();
         self.path.push(node.index());
         let local = local_placement(self.file, node)?;
         let placement = parent.then(&local).ok_or_else(|| {
@@ -1446,17 +1477,18 @@ impl Walk<'_> {
             if !(transform.scale.abs().min_element() >= 1e-12) {
                 return Err(error(self.file, &at, "a zero scale: the node is singular"));
             }
+            self.reserve::<Instance>(&at, "placing its mesh")?;
             self.instances.push(Instance {
                 mesh: mesh.index(),
                 transform,
                 color: None,
                 reflectance: 0.0,
             });
-            self.instance_paths.push(self.path.clone());
+            self.instance_nodes.push(node.index());
         }
         if let Some(camera) = node.camera() {
-            self.cameras
-                .push((placement, camera.index(), self.path.clone()));
+            self.reserve::<CameraNode>(&at, "placing its camera")?;
+            self.cameras.push((placement, camera.index(), node.index()));
         }
         if let Some(light) = node.light() {
             self.light(&light, &placement, &at)?;
@@ -1470,6 +1502,12 @@ impl Walk<'_> {
 }
 
 impl Walk<'_> {
+    /// Reserves what a `T` met at `at` takes, with its node's index.
+    fn reserve<T>(&mut self, at: &str, what: &str) -> Result<(), SceneError> {
+        let bytes = std::mem::size_of::<T>() + std::mem::size_of::<usize>();
+        self.budget.reserve(self.file, at, what, bytes as u64)
+    }
+
     /// A `KHR_lights_punctual` light at `placement`: directional along the node's −Z, or a point
     /// at its origin, of `color · intensity` (glTF's lux and candela taken as quatrace's radiance
     /// and intensity). Spot lights are warned about and left out.
@@ -1613,10 +1651,9 @@ fn choose_camera(
                     .and_then(|c| c.name().map(str::to_string))
             };
             let by_index = wanted.parse::<usize>().ok();
-            let found = cameras.iter().find(|(_, c, path)| {
-                let node = *path.last().expect("a camera node");
-                Some(*c) == by_index
-                    || camera_name(*c).as_deref() == Some(wanted)
+            let found = cameras.iter().find(|&&(_, c, node)| {
+                Some(c) == by_index
+                    || camera_name(c).as_deref() == Some(wanted)
                     || node_name(node).as_deref() == Some(wanted)
             });
             if found.is_none() {
@@ -1629,7 +1666,7 @@ fn choose_camera(
             found
         }
     };
-    let Some((placement, index, path)) = found.cloned() else {
+    let Some((placement, index, node)) = found.cloned() else {
         return Ok(None);
     };
     let camera = document.cameras().nth(index).expect("checked index");
@@ -1648,7 +1685,7 @@ fn choose_camera(
                 placement,
                 yfov,
                 p.aspect_ratio().map(f64::from),
-                path,
+                node,
             )))
         }
         gltf::camera::Projection::Orthographic(_) => Err(error(
