@@ -56,15 +56,21 @@ struct Measured {
 
 /// Runs `quatrace` with `args` in `dir`, measuring the child's own peak resident memory
 /// (`ru_maxrss` from `wait4`, which reaps it).
+#[allow(clippy::zombie_processes)] // wait4 reaps the child
 fn measured(dir: &Path, args: &[&str]) -> Measured {
     use std::io::Read;
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_quatrace"))
+    use std::os::unix::process::CommandExt;
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_quatrace"));
+    command
         .args(args)
         .current_dir(dir)
         .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("the quatrace binary runs");
+        .stderr(std::process::Stdio::piped());
+    // A hook before exec makes the standard library fork rather than vfork, so that the child's
+    // `ru_maxrss` starts from this process's current resident memory (a few MiB), not from its
+    // peak (which exec would carry over into the child's).
+    unsafe { command.pre_exec(|| Ok(())) };
+    let mut child = command.spawn().expect("the quatrace binary runs");
     let mut stderr = String::new();
     (child.stderr.take().unwrap())
         .read_to_string(&mut stderr)
@@ -72,10 +78,12 @@ fn measured(dir: &Path, args: &[&str]) -> Measured {
     let (mut status, mut usage) = (0, unsafe { std::mem::zeroed::<libc::rusage>() });
     let pid = child.id() as libc::pid_t;
     assert_eq!(unsafe { libc::wait4(pid, &mut status, 0, &mut usage) }, pid);
+    let peak = usage.ru_maxrss as u64 * 1024;
+    eprintln!("quatrace {}: peak {} MiB", args.join(" "), peak >> 20);
     Measured {
         success: libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0,
         stderr,
-        peak: usage.ru_maxrss as u64 * 1024,
+        peak,
     }
 }
 
@@ -135,7 +143,13 @@ fn write_sparse(path: &Path, offset: u64, bytes: &[u8], length: u64) {
 #[test]
 fn a_texture_is_refused_from_its_header_when_decoding_it_would_pass_the_limit() {
     let dir = tempfile::tempdir().unwrap();
-    fs::write(dir.path().join("t.bin"), triangle_bytes()).unwrap();
+    let mut bin = triangle_bytes();
+    bin.extend(
+        [0.0f32, 0.0, 1.0, 0.0, 0.0, 1.0]
+            .iter()
+            .flat_map(|f| f.to_le_bytes()),
+    );
+    fs::write(dir.path().join("t.bin"), &bin).unwrap();
     // A 1-bit PNG of 8192 × 4096 black texels: 1.1 MB of file, 384 MiB of linear texels.
     let (width, height) = (8192, 4096);
     let mut encoder = png::Encoder::new(
@@ -150,7 +164,13 @@ fn a_texture_is_refused_from_its_header_when_decoding_it_would_pass_the_limit() 
         .write_image_data(&vec![0; (width / 8 * height) as usize])
         .unwrap();
     writer.finish().unwrap();
-    let mut doc = triangle_gltf("t.bin", 36, 0);
+    let mut doc = triangle_gltf("t.bin", bin.len() as u64, 0);
+    let uvs = serde_json::json!({"buffer": 0, "byteOffset": 36, "byteLength": 24});
+    doc["bufferViews"].as_array_mut().unwrap().push(uvs);
+    let uvs =
+        serde_json::json!({"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC2"});
+    doc["accessors"].as_array_mut().unwrap().push(uvs);
+    doc["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = 1.into();
     doc["materials"] =
         serde_json::json!([{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]);
     doc["meshes"][0]["primitives"][0]["material"] = 0.into();
@@ -174,7 +194,7 @@ fn a_texture_is_refused_from_its_header_when_decoding_it_would_pass_the_limit() 
     args[6] = "1";
     args.extend(["--stats", "t.json"]);
     let run = measured(dir.path(), &args);
-    assert!(run.success, "{}", run.stderr);
+    assert!(run.success && run.stderr.is_empty(), "{}", run.stderr);
     let stats = assert_stats_keys(&dir.path().join("t.json"), &["memory_estimate_mib"]);
     let texels_mib = (width * height * 12) as f64 / (1 << 20) as f64;
     assert!(stats["memory_estimate_mib"].as_f64().unwrap() > texels_mib);
@@ -376,4 +396,174 @@ fn a_crop_is_estimated_by_its_own_pixels() {
     assert_eq!(crop, estimate(["16", "16"], &[]));
     let band = estimate(["32768", "8192"], &["--tile", "4095/4096"]);
     assert_eq!(band, estimate(["32768", "2"], &[]));
+}
+
+/// A scene of a built-in sphere of `segments`, placed by `instances` (TOML `[[instance]]` tables).
+fn sphere_scene(segments: u32, instances: &str) -> String {
+    format!(
+        "[camera]\nposition = [0, 0, 40]\n[image]\nwidth = 64\nheight = 48\n\
+         [[mesh]]\nname = \"s\"\nbuiltin = \"sphere\"\nsegments = {segments}\n{instances}"
+    )
+}
+
+#[test]
+fn an_inversion_is_refused_before_it_makes_more_than_the_limit_leaves_room_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let inverted = |tolerance: &str| {
+        format!(
+            "[[instance]]\nmesh = \"s\"\n\
+             inversion = {{ center = [0, 0, 1.5], radius = 1.0, tolerance = {tolerance} }}\n"
+        )
+    };
+    // 2.1M triangles that need no subdivision, and 2 that need millions.
+    fs::write(
+        dir.path().join("s.toml"),
+        sphere_scene(1448, &inverted("10.0")),
+    )
+    .unwrap();
+    let plane = "[camera]\nposition = [0, 3, 6]\nlook_at = [0, 0, 0]\n\
+                 [[mesh]]\nname = \"s\"\nbuiltin = \"plane\"\n";
+    fs::write(
+        dir.path().join("p.toml"),
+        format!("{plane}{}", inverted("3e-6")),
+    )
+    .unwrap();
+    for scene in ["s.toml", "p.toml"] {
+        let args = [
+            "render",
+            scene,
+            "-q",
+            "-o",
+            "s.exr",
+            "--memory-limit",
+            "0.1",
+        ];
+        let run = measured(dir.path(), &args);
+        let says = "triangles that the memory limit of 0.10 GiB leaves room for";
+        assert_refused_within(&run, gib(0.1), "instance[0].inversion.tolerance", says);
+    }
+}
+
+#[test]
+fn instances_with_the_same_inversion_of_a_mesh_share_one_inverted_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let instance = |k: usize| {
+        format!(
+            "[[instance]]\nmesh = \"s\"\ntranslation = [{}, {}, 0]\n\
+             inversion = {{ center = [0, 0, 1.5], radius = 1.0, tolerance = 1e-4 }}\n",
+            k % 20,
+            k / 20
+        )
+    };
+    let stats = |instances: usize| {
+        let all: String = (0..instances).map(instance).collect();
+        fs::write(dir.path().join("s.toml"), sphere_scene(32, &all)).unwrap();
+        let args = ["render", "s.toml", "-q", "-o", "s.exr", "--stats", "s.json"];
+        quatrace_ok(dir.path(), &args);
+        let keys = ["mesh_triangles", "triangles"];
+        let stats = assert_stats_keys(&dir.path().join("s.json"), &keys);
+        keys.map(|key| stats[key].as_u64().unwrap())
+    };
+    let [sphere_and_inverted, inverted] = stats(1);
+    assert!(
+        inverted > 10_000,
+        "{inverted} triangles: the sphere is subdivided"
+    );
+    assert_eq!(stats(200), [sphere_and_inverted, 200 * inverted]);
+}
+
+#[test]
+fn keys_in_an_inline_array_load_within_ten_times_their_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = "[[mesh]]\nname = \"c\"\nbuiltin = \"cube\"\n[[instance]]\nmesh = \"c\"\n\
+                 [camera]\nposition = [0, 0, 5]\n";
+    // 10⁵ keys of the camera, or of the instance (5.5 MB each).
+    for (object, position) in [
+        ("[camera]\n", "position"),
+        ("[[instance]]\n", "translation"),
+    ] {
+        let mut text = scene.replacen(object, &format!("{object}keyframes = [\n"), 1);
+        let keys: String = (0..100_000)
+            .map(|k| {
+                let z = 5.0 + k as f64 * 1e-5;
+                format!("  {{ frame = {k}, {position} = [0.0, 0.0, {z:.6}] }},\n")
+            })
+            .collect();
+        text = text.replacen("keyframes = [\n", &format!("keyframes = [\n{keys}]\n"), 1);
+        fs::write(dir.path().join("k.toml"), &text).unwrap();
+        let args = [
+            "render", "k.toml", "-q", "-o", "k.exr", "--width", "32", "--height", "24",
+        ];
+        let run = measured(dir.path(), &args);
+        assert!(run.success, "{}", run.stderr);
+        assert_within(&run, 10 * text.len() as u64);
+    }
+}
+
+#[test]
+fn each_node_is_placed_once_and_a_deep_hierarchy_costs_no_memory_per_level() {
+    let dir = tempfile::tempdir().unwrap();
+    fs::write(dir.path().join("t.bin"), triangle_bytes()).unwrap();
+    let write = |name: &str, nodes: String, roots: Vec<usize>| {
+        let mut doc = triangle_gltf("t.bin", 36, 0);
+        doc["nodes"] = serde_json::json!([]);
+        doc["scenes"][0]["nodes"] = roots.into();
+        doc.as_object_mut().unwrap().remove("cameras");
+        let text = doc
+            .to_string()
+            .replacen("\"nodes\":[]", &format!("\"nodes\":[{nodes}]"), 1);
+        fs::write(dir.path().join(name), text).unwrap();
+    };
+    // 20 nodes each naming the next twice: 2²⁰ paths to the last in 1 kB.
+    let twice: String = (1..=20)
+        .map(|n| format!("{{\"children\":[{n},{n}]}},"))
+        .collect();
+    write("twice.gltf", twice + "{\"mesh\":0}", vec![0]);
+    let args = [
+        "render",
+        "twice.gltf",
+        "-q",
+        "-o",
+        "n.exr",
+        "--memory-limit",
+        "0.1",
+    ];
+    let run = measured(dir.path(), &args);
+    assert_refused_within(&run, gib(0.1), "nodes[20]", "is reached a second time");
+    // 100 chains of 1000 nodes, each with the mesh a step along its parent's: 10⁵ instances 1 to
+    // 1000 nodes deep, in 6 MB (written as text: this process stays small).
+    let chains: Vec<String> = (0..100_000)
+        .map(|n| {
+            let translation = match n % 1000 {
+                0 => format!("[0,{},0]", n / 500),
+                _ => "[1.5,0,0]".to_string(),
+            };
+            let children = match n % 1000 {
+                999 => String::new(),
+                _ => format!(",\"children\":[{}]", n + 1),
+            };
+            format!("{{\"mesh\":0,\"translation\":{translation}{children}}}")
+        })
+        .collect();
+    write(
+        "chains.gltf",
+        chains.join(","),
+        (0..100).map(|c| c * 1000).collect(),
+    );
+    drop(chains);
+    let args = [
+        "render",
+        "chains.gltf",
+        "-q",
+        "-o",
+        "n.exr",
+        "--memory-limit",
+        "0.1",
+    ];
+    let args = [&args[..], &["--stats", "n.json"]].concat();
+    let run = measured(dir.path(), &args);
+    assert!(run.success, "{}", run.stderr);
+    assert_within(&run, gib(0.1));
+    let stats = assert_stats_keys(&dir.path().join("n.json"), &["instances"]);
+    assert_eq!(stats["instances"], 100_000);
 }

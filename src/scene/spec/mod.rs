@@ -34,14 +34,14 @@ pub(in crate::scene) fn parse(
     mut budget: LoadBudget,
     gltf_flags: &GltfOptions,
 ) -> Result<Scene, SceneError> {
-    // A large file's [[instance]] and [[camera.keyframes]] tables are parsed in batches, after the
-    // rest (toml_batches).
+    // A large file's instances and camera keys ([[instance]] and [[camera.keyframes]] tables, or
+    // the elements of an inline array) are parsed in batches, after the rest (toml_batches).
     let large = text.len() > toml_batches::SPLIT_ABOVE_BYTES;
     let split = |name| {
         large
-            .then(|| toml_batches::tables(text, name))
+            .then(|| toml_batches::split(text, name))
             .flatten()
-            .filter(|blocks| !blocks.is_empty())
+            .filter(|items| !items.blocks.is_empty())
     };
     let [instance_blocks, key_blocks] = toml_batches::BATCHED.map(split);
     let per_byte = if instance_blocks.is_some() || key_blocks.is_some() {
@@ -56,14 +56,13 @@ pub(in crate::scene) fn parse(
         let mut blocks: Vec<_> = instance_blocks
             .iter()
             .chain(&key_blocks)
-            .flatten()
-            .cloned()
+            .flat_map(|items| items.blocks.iter().cloned())
             .collect();
         blocks.sort_by_key(|b| b.start);
         let rest = toml_batches::without(text, &blocks);
         toml::from_str(&rest).map_err(|e| toml_error(file, &rest, &e))?
     };
-    if let Some(blocks) = &key_blocks {
+    if let Some(items) = &key_blocks {
         let Some(camera) = spec.camera.as_mut() else {
             return Err(SceneError::new(
                 file,
@@ -71,10 +70,7 @@ pub(in crate::scene) fn parse(
                 "[[camera.keyframes]] need a [camera] table",
             ));
         };
-        let mut keys = Vec::new();
-        for batch in toml_batches::batches(text, blocks, |b: CameraKeyBatch| b.camera.keyframes) {
-            keys.extend(batch.map_err(|e| toml_error_at(file, text, e.offset, &e.error))?);
-        }
+        let keys = all_items(file, text, items, |b: CameraKeyBatch| b.camera.keyframes)?;
         camera.keyframes = Some(keys);
     }
     let mut cx = Context {
@@ -105,10 +101,13 @@ pub(in crate::scene) fn parse(
             std::mem::take(&mut spec.instance).into_iter().map(Ok),
             &mut meshes,
         )?,
-        Some(blocks) => {
-            let tables = toml_batches::batches(text, blocks, |b: InstanceBatch| b.instance);
+        Some(items) => {
+            let keys = Some("instance.keyframes");
+            let tables = toml_batches::batches(text, items, keys, |b: InstanceBatch| b.instance);
             let specs = tables.flat_map(|batch| match batch {
-                Ok(specs) => specs.into_iter().map(Ok).collect::<Vec<_>>(),
+                Ok(specs) => (specs.into_iter())
+                    .map(|(spec, keys)| with_keys(file, text, spec, keys))
+                    .collect::<Vec<_>>(),
                 Err(e) => vec![Err(toml_error_at(file, text, e.offset, &e.error))],
             });
             instances(&mut cx, specs, &mut meshes)?
@@ -164,6 +163,39 @@ pub(in crate::scene) fn parse(
     // An animated scene starts at frame 0 (a key-less object keeps its static pose).
     scene.set_frame(0.0);
     Ok(scene)
+}
+
+/// Every item of `split`, parsed in batches as documents of type `B` and taken out of each by
+/// `items` ([`toml_batches::batches`]); errors are located in `text`.
+fn all_items<B: serde::de::DeserializeOwned, T>(
+    file: &Path,
+    text: &str,
+    split: &toml_batches::Split,
+    items: fn(B) -> Vec<T>,
+) -> Result<Vec<T>, SceneError> {
+    let mut all = Vec::with_capacity(split.blocks.len());
+    for batch in toml_batches::batches(text, split, None, items) {
+        let batch = batch.map_err(|e| toml_error_at(file, text, e.offset, &e.error))?;
+        all.extend(batch.into_iter().map(|(item, _)| item));
+    }
+    Ok(all)
+}
+
+/// `spec` with the key frames of its large `[[instance]]` table, which were left out of its batch
+/// (`keys`), parsed in batches of their own.
+fn with_keys(
+    file: &Path,
+    text: &str,
+    mut spec: InstanceSpec,
+    keys: Option<toml_batches::Split>,
+) -> Result<InstanceSpec, SceneError> {
+    if let Some(keys) = keys {
+        let keys = all_items(file, text, &keys, |b: InstanceKeyBatch| {
+            b.instance.keyframes
+        })?;
+        spec.keyframes = Some(keys);
+    }
+    Ok(spec)
 }
 
 /// The `[gltf]` file's scene, read with the table's `camera` and `fps` (the command line's
