@@ -30,7 +30,7 @@ use std::cell::Cell;
 use std::collections::HashSet;
 use std::hash::BuildHasherDefault;
 use traversal::{intersect_node, octant_inv4, traverse, TraversalStack};
-use triangle::{Frame, PreparedRay};
+use triangle::{f32_ulp, Frame, PreparedRay};
 
 /// BVH build quality: a trade of build time against trace time (both measured by `quatrace bench`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -410,13 +410,11 @@ fn coordinate_grid(mesh: &Mesh) -> DVec3 {
     let least = (mesh.positions.par_iter())
         .map(nonzero)
         .reduce(|| Vec3::INFINITY, Vec3::min);
-    DVec3::from_array(least.to_array().map(|m| {
-        if m.is_finite() {
-            f64::from(m.next_up()) - f64::from(m)
-        } else {
-            1.0
-        }
-    }))
+    DVec3::from_array(
+        least
+            .to_array()
+            .map(|m| if m.is_finite() { f32_ulp(m) } else { 1.0 }),
+    )
 }
 
 impl Blas {
@@ -426,8 +424,9 @@ impl Blas {
         use rayon::prelude::*;
         let bounds = mesh.bounds();
         let frame = Frame::of(bounds, coordinate_grid(mesh));
-        // Exact: see Frame::of.
-        let in_frame = |v: Vec3| Vec3A::from((v.as_dvec3() - frame.shift).as_vec3());
+        // An f32 whose difference with every coordinate is exact: see Frame::of.
+        let shift = frame.shift.as_vec3a();
+        let in_frame = |v: Vec3| Vec3A::from(v) - shift;
         let triangle = |i: u32| {
             let [v0, v1, v2] = mesh.triangle_vertices(i as usize).map(in_frame);
             Triangle { v0, v1, v2 }

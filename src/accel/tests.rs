@@ -523,6 +523,12 @@ fn frames_shift_only_the_axes_they_can_shift_exactly() {
     let grid = DVec3::new(sixteenth, f64::from(f32::EPSILON), 0.125);
     let frame = Frame::of((lo, hi), grid);
     assert_eq!(frame.shift, DVec3::new(1e6, 0.0, -2e6));
+    // The shift is an f32: the middle 2 + 2⁻²³ of 1 and 3 + 2⁻²² is on their grid, but the f32s
+    // there are 2⁻²² apart.
+    let span = (DVec3::ONE, DVec3::splat(3.0 + 2f64.powi(-22)));
+    let fine = Frame::of(span, DVec3::splat(2f64.powi(-23)));
+    assert_eq!(fine.shift, DVec3::splat(2.0 + 2f64.powi(-22)));
+    assert_eq!(fine.shift.as_vec3().as_dvec3(), fine.shift);
     assert_eq!(frame.centre, (lo + hi) / 2.0 - frame.shift);
     // 2²⁴ steps either side is the limit.
     let reach = sixteenth * f64::from(1u32 << 24);

@@ -22,14 +22,16 @@ pub struct Frame {
 impl Frame {
     /// The frame of a mesh whose vertex coordinates span `(lo, hi)` (`f32` values, in `f64`) and
     /// lie on the grids `grid` (per axis, a power of two dividing every coordinate). Per axis, the
-    /// shift is the middle of the span rounded to the grid, when every coordinate minus it is at
-    /// most 2²⁴ grid steps (then `f32(v − shift) = v − shift` exactly: a multiple of the grid with
-    /// at most 24 significant bits), else 0. A mesh far from the origin then keeps the `f32`
-    /// precision of its own size for any ray, not that of its distance from the origin.
+    /// shift is the middle of the span rounded to a multiple of both the grid and the `f32` ulp
+    /// there (so that it is an `f32`), when every coordinate minus it is at most 2²⁴ grid steps
+    /// (then `v − shift` is exact in `f32` arithmetic: a multiple of the grid with at most 24
+    /// significant bits), else 0. A mesh far from the origin then keeps the `f32` precision of its
+    /// own size for any ray, not that of its distance from the origin.
     pub fn of((lo, hi): (DVec3, DVec3), grid: DVec3) -> Self {
         let middle = (lo + hi) / 2.0;
         let shift = DVec3::from_array(std::array::from_fn(|k| {
-            let shift = (middle[k] / grid[k]).round() * grid[k];
+            let step = grid[k].max(f32_ulp(middle[k] as f32));
+            let shift = (middle[k] / step).round() * step;
             let reach = (hi[k] - shift).max(shift - lo[k]);
             if reach <= grid[k] * f64::from(1u32 << 24) {
                 shift
@@ -42,6 +44,11 @@ impl Frame {
             centre: middle - shift,
         }
     }
+}
+
+/// The distance from `|x|` to the next larger `f32` (a power of two; `x` finite).
+pub(super) fn f32_ulp(x: f32) -> f64 {
+    f64::from(x.abs().next_up()) - f64::from(x.abs())
 }
 
 /// A ray prepared for one space: obvhs's box-test form plus Woop's shear, as dot-product rows.
