@@ -732,6 +732,10 @@ fn buffers(
     budget: &mut LoadBudget,
 ) -> Result<Buffers, SceneError> {
     let named = named_views(root);
+    let mut views_of = vec![Vec::new(); root.buffers.len()];
+    for (v, view) in root.buffer_views.iter().enumerate() {
+        views_of[view.buffer.value()].push(v);
+    }
     let mut out = Buffers {
         bytes: Vec::new(),
         read: 0,
@@ -759,17 +763,18 @@ fn buffers(
                 format!("is {length}, but the buffer holds only {held} bytes"),
             ));
         }
-        check_views(path, root, b, held)?;
+        check_views(path, root, &views_of[b], held)?;
         let bytes = match source {
             Source::Bytes(bytes) => bytes,
             Source::File(file) => {
-                let runs = view_runs(root, b, &named);
+                let named: Vec<usize> = views_of[b].iter().copied().filter(|&v| named[v]).collect();
+                let runs = view_runs(root, &named);
                 let total: u64 = runs.iter().map(|r| r.end - r.start).sum();
                 let what = format!("reading the {total} bytes of it that its buffer views cover");
                 budget.reserve(path, &at, &what, total)?;
                 out.read += total;
                 let bytes = read_runs(path, &format!("{at}.uri"), &file, &runs, total)?;
-                move_views(root, b, &named, &runs);
+                move_views(root, &named, &runs);
                 bytes
             }
         };
@@ -789,11 +794,16 @@ fn named_views(root: &json::Root) -> Vec<bool> {
     named
 }
 
-/// Checks that every view of buffer `b` lies inside its `held` bytes.
-fn check_views(path: &Path, root: &json::Root, b: usize, held: u64) -> Result<(), SceneError> {
-    for (v, view) in root.buffer_views.iter().enumerate() {
-        let end = view_range(view).end;
-        if view.buffer.value() == b && end > held {
+/// Checks that `views` (those of one buffer) lie inside its `held` bytes.
+fn check_views(
+    path: &Path,
+    root: &json::Root,
+    views: &[usize],
+    held: u64,
+) -> Result<(), SceneError> {
+    for &v in views {
+        let end = view_range(&root.buffer_views[v]).end;
+        if end > held {
             return Err(error(
                 path,
                 format!("bufferViews[{v}]"),
@@ -810,12 +820,11 @@ fn view_range(view: &json::buffer::View) -> Range<u64> {
     start..start.saturating_add(view.byte_length.0)
 }
 
-/// The byte ranges of buffer `b` that its `named` views cover, overlapping or touching ones
-/// merged, in order.
-fn view_runs(root: &json::Root, b: usize, named: &[bool]) -> Vec<Range<u64>> {
-    let mut ranges: Vec<Range<u64>> = (root.buffer_views.iter().enumerate())
-        .filter(|&(v, view)| named[v] && view.buffer.value() == b)
-        .map(|(_, view)| view_range(view))
+/// The byte ranges of their buffer that `views` (of one buffer) cover, overlapping or touching
+/// ones merged, in order.
+fn view_runs(root: &json::Root, views: &[usize]) -> Vec<Range<u64>> {
+    let mut ranges: Vec<Range<u64>> = (views.iter())
+        .map(|&v| view_range(&root.buffer_views[v]))
         .collect();
     ranges.sort_by_key(|r| r.start);
     let mut runs: Vec<Range<u64>> = Vec::new();
@@ -856,9 +865,9 @@ fn read_runs(
     Ok(bytes)
 }
 
-/// Moves the offset of each `named` view of buffer `b` to where its bytes are once `runs` are
-/// packed one after another.
-fn move_views(root: &mut json::Root, b: usize, named: &[bool], runs: &[Range<u64>]) {
+/// Moves the offset of each of `views` (of one buffer) to where its bytes are once `runs` (those
+/// the views cover) are packed one after another.
+fn move_views(root: &mut json::Root, views: &[usize], runs: &[Range<u64>]) {
     let packed_starts: Vec<u64> = (runs.iter())
         .scan(0, |packed, run| {
             let start = *packed;
@@ -866,10 +875,8 @@ fn move_views(root: &mut json::Root, b: usize, named: &[bool], runs: &[Range<u64
             Some(start)
         })
         .collect();
-    for (v, view) in root.buffer_views.iter_mut().enumerate() {
-        if !named[v] || view.buffer.value() != b {
-            continue;
-        }
+    for &v in views {
+        let view = &mut root.buffer_views[v];
         let start = view_range(view).start;
         // The last run starting at or before the view's start holds it (runs are disjoint).
         let k = runs.partition_point(|run| run.start <= start) - 1;
@@ -982,7 +989,7 @@ fn decode_image(
     };
     let texture = match (&image.buffer_view, image.uri.as_deref()) {
         (Some(view), _) => {
-            // In range: checked with the accessors' views.
+            // In range: checked with its buffer's views (`buffers`).
             let view = &root.buffer_views[view.value()];
             let range = view_range(view);
             let buffer = &buffers[view.buffer.value()];
