@@ -731,7 +731,7 @@ fn buffers(
     inputs: &mut Vec<InputFile>,
     budget: &mut LoadBudget,
 ) -> Result<Buffers, SceneError> {
-    let named = named_views(root);
+    let is_named = named_views(root);
     let mut views_of = vec![Vec::new(); root.buffers.len()];
     for (v, view) in root.buffer_views.iter().enumerate() {
         views_of[view.buffer.value()].push(v);
@@ -740,7 +740,7 @@ fn buffers(
         bytes: Vec::new(),
         read: 0,
     };
-    for b in 0..root.buffers.len() {
+    for (b, views) in views_of.iter().enumerate() {
         let at = format!("buffers[{b}]");
         let source = match root.buffers[b].uri.as_deref() {
             None => Source::Bytes(blob.take().ok_or_else(|| {
@@ -763,11 +763,11 @@ fn buffers(
                 format!("is {length}, but the buffer holds only {held} bytes"),
             ));
         }
-        check_views(path, root, &views_of[b], held)?;
+        check_views(path, root, views, held)?;
         let bytes = match source {
             Source::Bytes(bytes) => bytes,
             Source::File(file) => {
-                let named: Vec<usize> = views_of[b].iter().copied().filter(|&v| named[v]).collect();
+                let named: Vec<usize> = views.iter().copied().filter(|&v| is_named[v]).collect();
                 let runs = view_runs(root, &named);
                 let total: u64 = runs.iter().map(|r| r.end - r.start).sum();
                 let what = format!("reading the {total} bytes of it that its buffer views cover");
