@@ -438,18 +438,13 @@ pub(super) fn texture_mesh(
     let texture = Some(std::sync::Arc::new(texture));
     let (lo, hi) = mesh.bounds();
     let surface = &mut mesh.surface;
-    // What is made below: texture coordinates and materials, for a mesh without them.
-    let made = |made: bool, bytes: u64| if made { bytes } else { 0 };
+    // Made below for a mesh without them: texture coordinates, and a material for each triangle.
     let triangles = mesh.triangles.len() as u64;
-    let bytes = made(
-        surface.corner_uvs.is_empty(),
-        bytes_of(&surface.corner_uvs, triangles),
-    ) + made(
-        surface.materials.is_empty(),
-        bytes_of(&surface.triangle_materials, triangles),
-    );
+    let uvs = bytes_of(&surface.corner_uvs, triangles) * u64::from(surface.corner_uvs.is_empty());
+    let materials =
+        bytes_of(&surface.triangle_materials, triangles) * u64::from(surface.materials.is_empty());
     let what = "the texture coordinates and materials of its triangles";
-    (cx.budget).reserve(cx.file, field("texture"), what, bytes)?;
+    (cx.budget).reserve(cx.file, field("texture"), what, uvs + materials)?;
     if surface.materials.is_empty() {
         surface.materials.push(Material::default());
         surface.triangle_materials = vec![0; mesh.triangles.len()];

@@ -35,7 +35,8 @@ pub(in crate::scene) fn parse(
     gltf_flags: &GltfOptions,
 ) -> Result<Scene, SceneError> {
     // A large file's instances and camera keys ([[instance]] and [[camera.keyframes]] tables, or
-    // the elements of an inline array) are parsed in batches, after the rest (toml_batches).
+    // the elements of an inline array), and the keys of a large [[instance]] table, are parsed in
+    // batches, after the rest (toml_batches).
     let large = text.len() > toml_batches::SPLIT_ABOVE_BYTES;
     let split = |name| {
         large
