@@ -140,6 +140,61 @@ fn write_sparse(path: &Path, offset: u64, bytes: &[u8], length: u64) {
     file.write_all(bytes).unwrap();
 }
 
+/// A 1-bit PNG of 8192 × 4096 black texels at `path` (1.1 MB of file, 384 MiB of linear texels);
+/// returns its size.
+fn write_big_png(path: &Path) -> (u32, u32) {
+    let (width, height) = (8192, 4096);
+    let mut encoder = png::Encoder::new(fs::File::create(path).unwrap(), width, height);
+    encoder.set_color(png::ColorType::Grayscale);
+    encoder.set_depth(png::BitDepth::One);
+    let mut writer = encoder.write_header().unwrap();
+    writer
+        .write_image_data(&vec![0; (width / 8 * height) as usize])
+        .unwrap();
+    writer.finish().unwrap();
+    (width, height)
+}
+
+#[test]
+fn an_obj_texture_that_would_pass_the_limit_is_left_out_before_it_is_decoded() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write_big_png(&d.join("big.png"));
+    fs::write(d.join("t.mtl"), "newmtl paint\nKd 1 1 1\nmap_Kd big.png\n").unwrap();
+    fs::write(
+        d.join("t.obj"),
+        "mtllib t.mtl\nv -1 -1 0\nv 1 -1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl paint\n\
+         f 1/1 2/2 3/3\n",
+    )
+    .unwrap();
+    let args = [
+        "render",
+        "t.obj",
+        "-q",
+        "-o",
+        "t.exr",
+        "--memory-limit",
+        "0.1",
+    ];
+    let run = measured(d, &args);
+    assert!(run.success, "{}", run.stderr);
+    assert!(
+        run.stderr.contains("big.png left out") && run.stderr.contains("memory limit"),
+        "{}",
+        run.stderr
+    );
+    assert_within(&run, gib(0.1));
+    // Within a limit that holds the texels, it is decoded and used.
+    let mut args = args.to_vec();
+    args[6] = "1";
+    let run = measured(d, &args);
+    assert!(
+        run.success && !run.stderr.contains("left out"),
+        "{}",
+        run.stderr
+    );
+}
+
 #[test]
 fn a_texture_is_refused_from_its_header_when_decoding_it_would_pass_the_limit() {
     let dir = tempfile::tempdir().unwrap();
@@ -150,20 +205,7 @@ fn a_texture_is_refused_from_its_header_when_decoding_it_would_pass_the_limit() 
             .flat_map(|f| f.to_le_bytes()),
     );
     fs::write(dir.path().join("t.bin"), &bin).unwrap();
-    // A 1-bit PNG of 8192 × 4096 black texels: 1.1 MB of file, 384 MiB of linear texels.
-    let (width, height) = (8192, 4096);
-    let mut encoder = png::Encoder::new(
-        fs::File::create(dir.path().join("big.png")).unwrap(),
-        width,
-        height,
-    );
-    encoder.set_color(png::ColorType::Grayscale);
-    encoder.set_depth(png::BitDepth::One);
-    let mut writer = encoder.write_header().unwrap();
-    writer
-        .write_image_data(&vec![0; (width / 8 * height) as usize])
-        .unwrap();
-    writer.finish().unwrap();
+    let (width, height) = write_big_png(&dir.path().join("big.png"));
     let mut doc = triangle_gltf("t.bin", bin.len() as u64, 0);
     let uvs = serde_json::json!({"buffer": 0, "byteOffset": 36, "byteLength": 24});
     doc["bufferViews"].as_array_mut().unwrap().push(uvs);

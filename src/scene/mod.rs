@@ -398,7 +398,7 @@ impl Scene {
                 ));
             }
             budget.take(path, "OBJ", file_len(path), LOAD_BYTES_PER_OBJ_BYTE)?;
-            return Self::from_obj(path);
+            return Self::from_obj(path, &mut budget);
         }
         // Reading takes the file twice over (bytes, then text); parsing is checked once it is known
         // whether the file splits into batches (spec::parse).
@@ -440,13 +440,13 @@ impl Scene {
     }
 
     /// A bare OBJ: one instance at the origin, a camera framing its bounding box.
-    fn from_obj(path: &Path) -> Result<Self, SceneError> {
+    fn from_obj(path: &Path, budget: &mut LoadBudget) -> Result<Self, SceneError> {
         let name = path
             .file_stem()
             .map_or("mesh".into(), |s| s.to_string_lossy().into_owned());
         let mut warnings = Vec::new();
         let mut inputs = vec![InputFile::new(path, "the scene (an OBJ)")];
-        let mesh = obj::load(path, &name, &mut warnings, &mut inputs)?;
+        let mesh = obj::load(path, &name, &mut warnings, &mut inputs, budget)?;
         obj::check_mesh(&mesh, path, &name, &mut warnings)?;
         let instances = vec![Instance {
             mesh: 0,

@@ -2,8 +2,8 @@
 //! with checks that locate problems by file and line.
 
 use super::{
-    plain_obj, positions_from_parsed, unreadable_input, without_bom, InputFile, Material, Mesh,
-    SceneError, Surface, Texture, MAX_COORDINATE,
+    plain_obj, positions_from_parsed, unreadable_input, without_bom, InputFile, LoadBudget,
+    Material, Mesh, SceneError, Surface, Texture, MAX_COORDINATE,
 };
 use glam::{DVec2, DVec3, Vec3};
 use rayon::prelude::*;
@@ -26,12 +26,14 @@ const DEFAULT_COLOR: Vec3 = Vec3::splat(0.8);
 /// Loads an OBJ as one mesh (all its objects and groups merged, in file order); each triangle takes
 /// the `Kd` of its object's material, else grey. A plain file (positions and faces only) is read
 /// in parallel by [`plain_obj::read`], which gives what tobj would; any other file goes to tobj.
-/// The OBJ and the MTLs and textures it names are added to `inputs`.
+/// The OBJ and the MTLs and textures it names are added to `inputs`; each texture's decoding is
+/// reserved in `budget` first, and one that would pass it is left out with a warning.
 pub fn load(
     path: &Path,
     name: &str,
     warnings: &mut Vec<String>,
     inputs: &mut Vec<InputFile>,
+    budget: &mut LoadBudget,
 ) -> Result<Mesh, SceneError> {
     if let Some(problem) = unreadable_input(path) {
         return Err(SceneError::new(
@@ -88,7 +90,7 @@ pub fn load(
             let mut textures = HashMap::new();
             let materials = materials
                 .iter()
-                .map(|m| material(m, path, name, &mut textures, warnings))
+                .map(|m| material(m, path, name, &mut textures, warnings, budget))
                 .collect();
             let mut textures: Vec<PathBuf> = textures.into_keys().collect();
             textures.sort();
@@ -188,6 +190,7 @@ fn material(
     name: &str,
     textures: &mut HashMap<PathBuf, Option<Arc<Texture>>>,
     warnings: &mut Vec<String>,
+    budget: &mut LoadBudget,
 ) -> Material {
     let defaults = Material::default();
     let context = format!("{}: mesh '{name}': material '{}'", obj.display(), m.name);
@@ -197,7 +200,13 @@ fn material(
         let loaded = textures
             .entry(texture_path)
             .or_insert_with_key(|texture_path| {
-                Texture::load(texture_path)
+                let texels = "the texture's texels";
+                Texture::load_within(texture_path, budget.remaining())
+                    .and_then(|texture| {
+                        (budget.reserve(texture_path, "map_Kd", texels, texture.bytes()))
+                            .map_err(|e| e.to_string())?;
+                        Ok(texture)
+                    })
                     .map_err(|e| {
                         warnings.push(format!(
                             "{context}: texture {} left out ({e})",
@@ -451,7 +460,14 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("m.obj");
         std::fs::write(&path, text).unwrap();
-        load(&path, "m", &mut Vec::new(), &mut Vec::new()).unwrap()
+        load(
+            &path,
+            "m",
+            &mut Vec::new(),
+            &mut Vec::new(),
+            &mut LoadBudget::unlimited(),
+        )
+        .unwrap()
     }
 
     /// Both readers keep the positions as parsed, in `f64`, when some decimals are not exact in

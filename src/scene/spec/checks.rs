@@ -644,7 +644,13 @@ pub(super) fn meshes(
                     cx.inputs.extend(inputs);
                     mesh
                 } else {
-                    obj::load(&full, &spec.name, &mut cx.warnings, &mut cx.inputs)?
+                    obj::load(
+                        &full,
+                        &spec.name,
+                        &mut cx.warnings,
+                        &mut cx.inputs,
+                        &mut cx.budget,
+                    )?
                 };
                 obj::check_mesh(&mesh, &full, &spec.name, &mut cx.warnings)?;
                 mesh
