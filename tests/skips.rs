@@ -58,6 +58,16 @@ fn fifo_with_reader(path: &Path) -> std::thread::JoinHandle<Vec<u8>> {
     std::thread::spawn(move || fs::read(path).unwrap())
 }
 
+/// Renders the scene's two bands into `dir/p0.exr` and `dir/p1.exr`, with `options`.
+fn render_two_parts(dir: &Path, options: &[&str]) {
+    for k in 0..2 {
+        let (tile, out) = (format!("{k}/2"), format!("p{k}.exr"));
+        let mut args = vec!["render", "s.toml", "-q", "--tile", &tile, "-o", &out];
+        args.extend(options);
+        quatrace_ok(dir, &args);
+    }
+}
+
 #[test]
 fn a_damaged_exr_is_rendered_again_not_kept() {
     let dir = project();
@@ -92,22 +102,7 @@ fn a_damaged_exr_is_rendered_again_not_kept() {
 fn merge_refuses_a_damaged_part_and_redoes_a_damaged_whole() {
     let dir = project();
     let d = dir.path();
-    for k in 0..2 {
-        let tile = format!("{k}/2");
-        let out = format!("p{k}.exr");
-        let args = [
-            "render",
-            "s.toml",
-            "-q",
-            "--compression",
-            "none",
-            "--tile",
-            &tile,
-            "-o",
-            &out,
-        ];
-        quatrace_ok(d, &args);
-    }
+    render_two_parts(d, &["--compression", "none"]);
     quatrace_ok(d, &["merge", "p0.exr", "p1.exr", "-o", "whole.exr"]);
     let whole = fs::read(d.join("whole.exr")).unwrap();
     let merge = [
@@ -159,10 +154,7 @@ fn fifos_are_never_opened_to_check_a_skip() {
         "an EXR came through"
     );
 
-    for k in 0..2 {
-        let (tile, out) = (format!("{k}/2"), format!("p{k}.exr"));
-        quatrace_ok(d, &["render", "s.toml", "-q", "--tile", &tile, "-o", &out]);
-    }
+    render_two_parts(d, &[]);
     // merge --skip-existing into a FIFO: merged and written to the reader.
     let reader = fifo_with_reader(&d.join("whole.exr"));
     let merge = [
@@ -235,10 +227,7 @@ fn a_skip_leaves_every_asked_output_in_place() {
 fn merge_outputs_that_cannot_be_written_are_usage_errors() {
     let dir = project();
     let d = dir.path();
-    for k in 0..2 {
-        let (tile, out) = (format!("{k}/2"), format!("p{k}.exr"));
-        quatrace_ok(d, &["render", "s.toml", "-q", "--tile", &tile, "-o", &out]);
-    }
+    render_two_parts(d, &[]);
     fs::create_dir(d.join("dir")).unwrap();
     fs::write(d.join("file"), "x").unwrap();
     for (out, says) in [
@@ -283,10 +272,7 @@ fn edit_camera_text(path: &Path, edit: impl Fn(&str) -> String) {
 fn merge_refuses_parts_whose_cameras_differ() {
     let dir = project();
     let d = dir.path();
-    for k in 0..2 {
-        let (tile, out) = (format!("{k}/2"), format!("p{k}.exr"));
-        quatrace_ok(d, &["render", "s.toml", "-q", "--tile", &tile, "-o", &out]);
-    }
+    render_two_parts(d, &[]);
     // Same image_hash, same pixels (their checksum still holds), another field of view.
     edit_camera_text(&d.join("p1.exr"), |text| {
         let edited = text.replace("fov_y_deg = ", "fov_y_deg = 1");
