@@ -98,6 +98,7 @@ fn instance_grid(mesh: Mesh, count: usize, columns: usize, width: u32, height: u
                     rng.range(0.6, 1.2),
                 ),
                 mirror: None,
+                inner: None,
             },
             color: None,
             reflectance: 0.0,

@@ -88,6 +88,8 @@ fn many_instances(n: usize, rng: &mut TestRng) -> Scene {
                 ),
                 // Some are mirrored by the reflection sandwich first, in a random plane.
                 mirror: (i % 5 == 1).then(|| random_unit_quaternion(rng).vector.normalize()),
+                // Some are affine: an inner rotation before the scale (a shear).
+                inner: (i % 3 == 2).then(|| random_unit_quaternion(rng)),
             },
             color: None,
             reflectance: 0.0,
@@ -244,6 +246,7 @@ fn rays_through_shared_vertices_and_edges_never_leak() {
         rotation: random_unit_quaternion(&mut rng),
         scale: DVec3::new(1.5, 0.7, 1.1),
         mirror: None,
+        inner: None,
     };
     let instances = vec![Instance {
         mesh: 0,
@@ -553,6 +556,7 @@ fn negative_zero_direction_components_do_not_cull() {
         rotation: Quaternion::from_axis_angle(DVec3::Z, std::f64::consts::PI),
         scale: DVec3::new(0.5, 0.8, 0.5),
         mirror: None,
+        inner: None,
     };
     let scene = scene_of(
         vec![cube],

@@ -105,6 +105,7 @@ impl Walk<'_> {
                 rotation: placement.rotation,
                 scale: placement.scale,
                 mirror: None,
+                inner: None,
             };
             if !(transform.scale.abs().min_element() >= 1e-12) {
                 return Err(error(self.file, &at, "a zero scale: the node is singular"));

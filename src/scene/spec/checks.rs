@@ -986,6 +986,7 @@ pub(super) fn instance(
         rotation,
         scale,
         mirror,
+        inner: None,
     };
     let color = cx.color(&field("color"), spec.color)?;
     let track = cx.track(
