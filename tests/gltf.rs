@@ -300,29 +300,13 @@ fn bad_gltf_files_are_clear_errors_naming_the_gltf_path() {
             "extensionsRequired[0]",
         ),
         (
-            "orthographic",
-            Box::new(
-                |d| d["cameras"][0] = serde_json::json!({"type": "orthographic", "orthographic": {"xmag": 1.0, "ymag": 1.0, "znear": 0.1, "zfar": 10.0}}),
-            ),
-            "orthographic",
-        ),
-        (
-            "shear",
+            "projective matrix",
             Box::new(|d| {
                 d["nodes"][0]["matrix"] = serde_json::json!([
-                    1.0, 0.0, 0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0
+                    1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.5, 0.0, 0.0, 0.0, 1.0
                 ])
             }),
-            "nodes[0] ('Tri').matrix",
-        ),
-        (
-            "singular",
-            Box::new(|d| {
-                d["nodes"][0]["matrix"] = serde_json::json!([
-                    0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0
-                ])
-            }),
-            "singular",
+            "nodes[0] ('Tri').matrix: has a projective part",
         ),
         (
             "node index",

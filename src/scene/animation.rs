@@ -1,5 +1,7 @@
 //! Key-frame animation: tracks of (frame, position, rotation) keys for the camera and instances,
-//! positions interpolated linearly and rotations by slerp (docs/math.md) — never matrices or angles.
+//! and for an affine instance (glTF's non-uniform scale above a rotation) its scale and inner
+//! rotation too; positions and scales interpolated linearly and rotations by slerp (docs/math.md)
+//! — never matrices or angles.
 
 use crate::quat::Quaternion;
 use glam::DVec3;
@@ -13,6 +15,18 @@ pub struct Key {
     pub position: DVec3,
     /// A unit quaternion.
     pub rotation: Quaternion,
+    /// An affine instance's scale and inner rotation at the key; `None` for a rigid key (the
+    /// instance keeps its own scale).
+    pub shape: Option<Shape>,
+}
+
+/// The scale `S` and inner rotation `q_v` of an affine instance (`T + q (S ⊙ (q_v p q_v*)) q*`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shape {
+    /// Per-axis scale `S`.
+    pub scale: DVec3,
+    /// Unit quaternion `q_v`.
+    pub inner: Quaternion,
 }
 
 /// The keys of one animated object, in strictly increasing frame order (at least one).
@@ -22,11 +36,28 @@ pub struct Track {
 }
 
 impl Track {
-    /// A track from keys in strictly increasing frame order, or `None` if there are none or the
-    /// order is wrong.
+    /// A track from keys in strictly increasing frame order, all with a shape or none, or `None`
+    /// if there are none, the order is wrong or some have a shape and some not.
     pub fn new(keys: Vec<Key>) -> Option<Self> {
         let increasing = keys.windows(2).all(|w| w[0].frame < w[1].frame);
-        (!keys.is_empty() && increasing).then_some(Self { keys })
+        let shaped = keys.first().is_some_and(|k| k.shape.is_some());
+        let alike = keys.iter().all(|k| k.shape.is_some() == shaped);
+        (!keys.is_empty() && increasing && alike).then_some(Self { keys })
+    }
+
+    /// The key at or before `frame` (the first before the first), and the next key with the
+    /// fraction `u = (frame − a.frame)/(b.frame − a.frame)` when `frame` lies strictly between.
+    fn locate(&self, frame: f64) -> (&Key, Option<(&Key, f64)>) {
+        let after = self.keys.partition_point(|k| k.frame <= frame);
+        match after {
+            0 => (&self.keys[0], None),
+            n if n == self.keys.len() => (&self.keys[n - 1], None),
+            n if self.keys[n - 1].frame == frame => (&self.keys[n - 1], None),
+            n => {
+                let (a, b) = (&self.keys[n - 1], &self.keys[n]);
+                (a, Some((b, (frame - a.frame) / (b.frame - a.frame))))
+            }
+        }
     }
 
     /// The position and rotation at `frame`: before the first key and after the last, the nearest
@@ -35,21 +66,28 @@ impl Track {
     /// key exactly (a slerp at `u = 0` may round it by an ulp, and a frame's pose decides its image
     /// hash).
     pub fn at(&self, frame: f64) -> (DVec3, Quaternion) {
-        let after = self.keys.partition_point(|k| k.frame <= frame);
-        let pose = |k: &Key| (k.position, k.rotation);
-        match after {
-            0 => pose(&self.keys[0]),
-            n if n == self.keys.len() => pose(&self.keys[n - 1]),
-            n if self.keys[n - 1].frame == frame => pose(&self.keys[n - 1]),
-            n => {
-                let (a, b) = (&self.keys[n - 1], &self.keys[n]);
-                let u = (frame - a.frame) / (b.frame - a.frame);
-                (
-                    a.position.lerp(b.position, u),
-                    a.rotation.slerp(b.rotation, u),
-                )
-            }
+        match self.locate(frame) {
+            (a, None) => (a.position, a.rotation),
+            (a, Some((b, u))) => (
+                a.position.lerp(b.position, u),
+                a.rotation.slerp(b.rotation, u),
+            ),
         }
+    }
+
+    /// The shape at `frame` of a track whose keys have one (`None` otherwise), as [`Self::at`]:
+    /// a key's own at its frame, the scale `(1 − u)·a + u·b` and the inner rotation
+    /// `Slerp(a, b, u)` between keys.
+    pub fn shape_at(&self, frame: f64) -> Option<Shape> {
+        let (a, next) = self.locate(frame);
+        let shape = a.shape?;
+        Some(match next.and_then(|(b, u)| Some((b.shape?, u))) {
+            None => shape,
+            Some((to, u)) => Shape {
+                scale: shape.scale.lerp(to.scale, u),
+                inner: shape.inner.slerp(to.inner, u),
+            },
+        })
     }
 
     /// The keys' positions.
@@ -116,6 +154,7 @@ mod tests {
             frame,
             position: DVec3::new(x, 0.0, 0.0),
             rotation: Quaternion::from_axis_angle(DVec3::Y, angle_deg.to_radians()),
+            shape: None,
         }
     }
 
@@ -141,6 +180,30 @@ mod tests {
         assert!((rotation.dot(expected) - 1.0).abs() < 1e-15, "{rotation:?}");
         assert_eq!(track.at(27.0).1, key(0.0, 0.0, 90.0).rotation);
         assert_eq!(track.frames(), (0.0, 30.0));
+    }
+
+    /// An affine track's shape is each key's own at its frame, its scale lerped and its inner
+    /// rotation slerped between; a rigid track has none, and a track may not mix the two.
+    #[test]
+    fn shapes_hold_at_keys_and_interpolate_between() {
+        let shaped = |frame: f64, sy: f64, angle_deg: f64| Key {
+            shape: Some(Shape {
+                scale: DVec3::new(1.0, sy, 1.0),
+                inner: Quaternion::from_axis_angle(DVec3::Z, angle_deg.to_radians()),
+            }),
+            ..key(frame, 0.0, 0.0)
+        };
+        let (a, b) = (shaped(0.0, 2.0, 0.0), shaped(10.0, 4.0, 90.0));
+        let track = Track::new(vec![a, b]).unwrap();
+        assert_eq!(track.shape_at(0.0), a.shape);
+        assert_eq!(track.shape_at(10.0), b.shape);
+        assert_eq!(track.shape_at(-3.0), a.shape);
+        let half = track.shape_at(5.0).unwrap();
+        assert_eq!(half.scale, DVec3::new(1.0, 3.0, 1.0));
+        let expected = Quaternion::from_axis_angle(DVec3::Z, 45f64.to_radians());
+        assert!((half.inner.dot(expected) - 1.0).abs() < 1e-15);
+        assert_eq!(self::track().shape_at(5.0), None);
+        assert!(Track::new(vec![a, key(20.0, 0.0, 0.0)]).is_none());
     }
 
     #[test]
@@ -177,6 +240,7 @@ mod tests {
                     frame: 10.0 * k as f64,
                     position: DVec3::ZERO,
                     rotation: Quaternion::from_axis_angle(axis, a.to_radians()),
+                    shape: None,
                 })
                 .collect();
             let (_, q) = Track::new(keys).unwrap().at(frame);

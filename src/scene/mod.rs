@@ -37,7 +37,7 @@ mod toml_batches;
 
 use crate::camera::Camera;
 use crate::transform::InstanceTransform;
-pub use animation::{Animation, InstanceTracks, Key, Track};
+pub use animation::{Animation, InstanceTracks, Key, Shape, Track};
 use glam::{DVec3, Vec2, Vec3};
 pub use lights::{Environment, Light, Lighting};
 pub use material::{Material, Surface, Texture};
@@ -518,7 +518,8 @@ impl Scene {
     }
 
     /// Poses the camera and the instances that have key frames as they are at `frame`
-    /// ([`Track::at`]: linear positions, slerped rotations); the rest stay as they are.
+    /// ([`Track::at`]: linear positions, slerped rotations; an affine instance's scale and inner
+    /// rotation too, [`Track::shape_at`]); the rest stay as they are.
     pub fn set_frame(&mut self, frame: f64) {
         if let Some(track) = &self.animation.camera {
             let (position, rotation) = track.at(frame);
@@ -528,6 +529,9 @@ impl Scene {
         for (index, track) in &self.animation.instances {
             let transform = &mut self.instances[*index].transform;
             (transform.translation, transform.rotation) = track.at(frame);
+            if let Some(shape) = track.shape_at(frame) {
+                (transform.scale, transform.inner) = (shape.scale, Some(shape.inner));
+            }
         }
     }
 
@@ -541,7 +545,11 @@ impl Scene {
         );
         for (index, _) in &self.animation.instances {
             let t = &self.instances[*index].transform;
-            pose += &format!("instance {index} = {:?} {:?}\n", t.translation, t.rotation);
+            pose += &format!("instance {index} = {:?} {:?}", t.translation, t.rotation);
+            if let Some(inner) = t.inner {
+                pose += &format!(" {:?} {:?}", t.scale, inner);
+            }
+            pose += "\n";
         }
         pose
     }

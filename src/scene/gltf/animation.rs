@@ -2,17 +2,18 @@
 //! tracks of the meshes and cameras below the animated nodes.
 
 use super::error;
-use super::nodes::{local_placement, node_path, Placement};
+use super::nodes::{local_pose, node_path, Pose};
 use crate::quat::Quaternion;
 use crate::scene::budget::bytes_of;
-use crate::scene::{Key, LoadBudget, SceneError, Track};
+use crate::scene::{Key, LoadBudget, SceneError, Shape, Track, MAX_COORDINATE};
 use glam::DVec3;
 use std::collections::HashMap;
 use std::path::Path;
 
 /// A node's animated translation or rotation: key times in seconds and values, LINEAR (lerp,
-/// slerp) or STEP.
+/// slerp) or STEP, and the channel it is read from (`animations[a].channels[c]`).
 pub(super) struct Sampler<T> {
+    pub(super) channel: String,
     pub(super) times: Vec<f64>,
     pub(super) values: Vec<T>,
     pub(super) step: bool,
@@ -102,7 +103,12 @@ pub(super) fn channels(
                     if !values.iter().all(|v| v.is_finite()) {
                         return Err(bad_value("holds a translation that is not finite"));
                     }
-                    node.translation = Some(Sampler { times, values, step });
+                    node.translation = Some(Sampler {
+                        channel: at,
+                        times,
+                        values,
+                        step,
+                    });
                 }
                 ReadOutputs::Rotations(values) => {
                     let values = values.into_f32();
@@ -115,6 +121,7 @@ pub(super) fn channels(
                     }
                     counted(rotations.len())?;
                     node.rotation = Some(Sampler {
+                        channel: at,
                         times,
                         values: rotations,
                         step,
@@ -157,6 +164,13 @@ pub(super) fn reserve_channel(
 /// The most keys one track may have (a STEP channel is sampled at every frame).
 pub(super) const MAX_KEYS: usize = 1_000_000;
 
+/// What a track moves: an instance (its whole world transform) or a camera (its rigid part).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Tracked {
+    Instance,
+    Camera,
+}
+
 /// Turns the animated nodes above a mesh or camera into its track.
 pub(super) struct Animator<'a> {
     pub(super) file: &'a Path,
@@ -171,12 +185,14 @@ pub(super) struct Animator<'a> {
 impl Animator<'_> {
     /// The track of the object at `node`: a key at every key time of the animated nodes from the
     /// scene's root down to it, and at every frame where one of them steps, each the world pose
-    /// composed there; `None` if none of them moves. At those times the pose is exactly the
-    /// file's; between them the track interpolates the composed poses, which is the file's too
-    /// when one node moves and nothing below it is offset.
+    /// composed there (an instance's whole, with its scale and inner rotation when a pose is
+    /// affine; a camera's rigid part); `None` if none of them moves. At those times the pose is
+    /// exactly the file's; between them the track interpolates the composed poses, which is the
+    /// file's too when one node moves and nothing below it is offset.
     pub(super) fn track(
         &self,
         node: usize,
+        tracked: Tracked,
         budget: &mut LoadBudget,
     ) -> Result<Option<Track>, SceneError> {
         let path = self.path_to(node);
@@ -186,25 +202,31 @@ impl Animator<'_> {
         if animated.is_empty() {
             return Ok(None);
         }
-        let samplers: Vec<(&[f64], bool)> = (animated.iter())
+        let samplers: Vec<SamplerTimes> = (animated.iter())
             .flat_map(|c| {
-                let t = c.translation.as_ref().map(|s| (&s.times[..], s.step));
-                let r = c.rotation.as_ref().map(|s| (&s.times[..], s.step));
+                let t = c.translation.as_ref().map(Sampler::key_times);
+                let r = c.rotation.as_ref().map(Sampler::key_times);
                 t.into_iter().chain(r)
             })
             .collect();
         let frames = self.step_frames(&samplers)?;
-        let count = samplers.iter().map(|(times, _)| times.len()).sum::<usize>()
-            + frames.clone().map_or(0, Iterator::count);
+        let count = samplers.iter().map(|s| s.times.len()).sum::<usize>()
+            + frames.as_ref().map_or(0, |f| f.count);
         // The key times gathered, then a key for each distinct one.
         let bytes = (count * (std::mem::size_of::<f64>() + std::mem::size_of::<Key>())) as u64;
+        let at = node_path(&self.nodes[node]);
         let what = format!("its animation track of up to {count} keys");
-        budget.reserve(self.file, node_path(&self.nodes[node]), &what, bytes)?;
+        budget.reserve(self.file, &at, &what, bytes)?;
         let mut times = Vec::with_capacity(count);
-        for (key_times, _) in &samplers {
-            times.extend_from_slice(key_times);
+        for sampler in &samplers {
+            times.extend_from_slice(sampler.times);
         }
-        times.extend(frames.into_iter().flatten().map(|f| f as f64 / self.fps));
+        times.extend(
+            frames
+                .iter()
+                .flat_map(StepFrames::frames)
+                .map(|f| f / self.fps),
+        );
         times.sort_by(f64::total_cmp);
         times.dedup();
         if times.len() > MAX_KEYS {
@@ -214,14 +236,21 @@ impl Animator<'_> {
                 format!("more than {MAX_KEYS} keys for one object"),
             ));
         }
+        let poses = (times.iter())
+            .map(|&time| self.pose_at(path, time))
+            .collect::<Result<Vec<Pose>, _>>()?;
+        let affine =
+            tracked == Tracked::Instance && poses.iter().any(|p| matches!(p, Pose::Affine(_)));
         let mut keys = Vec::with_capacity(times.len());
-        for &time in &times {
-            let placement = self.placement_at(path, time)?;
-            keys.push(Key {
-                frame: time * self.fps,
-                position: placement.translation,
-                rotation: placement.rotation,
-            });
+        for (&time, pose) in times.iter().zip(&poses) {
+            let key = key_of(pose, time * self.fps, tracked, affine).ok_or_else(|| {
+                let message = format!(
+                    "at {time} s of its animation its world transform is singular or places it \
+                     beyond the supported coordinate magnitude {MAX_COORDINATE:e}"
+                );
+                error(self.file, &at, message)
+            })?;
+            keys.push(key);
         }
         budget.release(bytes - bytes_of(&keys, keys.len() as u64));
         Ok(Track::new(keys))
@@ -235,51 +264,125 @@ impl Animator<'_> {
         path
     }
 
-    /// The whole frames from the first key time of `samplers` (key times, each strictly
-    /// increasing, and whether it steps) to the last, at which a STEP sampler among them is
-    /// keyed; `None` if none steps.
-    fn step_frames(
-        &self,
-        samplers: &[(&[f64], bool)],
-    ) -> Result<Option<std::ops::RangeInclusive<i64>>, SceneError> {
-        if !samplers.iter().any(|&(_, step)| step) {
+    /// The whole frames from the first key time of `samplers` to the last, at which a STEP sampler
+    /// among them is keyed; `None` if none steps. Counted in `f64` (key times may be ±1e30): an
+    /// error naming the channels keyed first and last when they are more than [`MAX_KEYS`].
+    fn step_frames(&self, samplers: &[SamplerTimes]) -> Result<Option<StepFrames>, SceneError> {
+        if !samplers.iter().any(|s| s.step) {
             return Ok(None);
         }
-        let (first, last) = (samplers.iter())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (times, _)| {
-                (a.min(times[0]), b.max(times[times.len() - 1]))
-            });
-        let frames = ((first * self.fps).ceil() as i64)..=((last * self.fps).floor() as i64);
-        if frames.clone().count() > MAX_KEYS {
+        let first = (samplers.iter())
+            .min_by(|a, b| a.times[0].total_cmp(&b.times[0]))
+            .expect("a sampler steps");
+        let last = (samplers.iter())
+            .max_by(|a, b| a.times[a.times.len() - 1].total_cmp(&b.times[b.times.len() - 1]))
+            .expect("a sampler steps");
+        let from = (first.times[0] * self.fps).ceil();
+        let to = (last.times[last.times.len() - 1] * self.fps).floor();
+        let count = (to - from + 1.0).max(0.0);
+        if !(count <= MAX_KEYS as f64) {
+            let channels = if first.channel == last.channel {
+                first.channel.to_string()
+            } else {
+                format!("{} and {}", first.channel, last.channel)
+            };
             return Err(error(
                 self.file,
-                "animations",
-                format!("a STEP animation over more than {MAX_KEYS} frames"),
+                format!("{}.sampler.input", first.channel),
+                format!(
+                    "a STEP animation over {count:e} frames at {} frames a second (key times of \
+                     {channels}), more than {MAX_KEYS}",
+                    self.fps
+                ),
             ));
         }
-        Ok(Some(frames))
+        Ok(Some(StepFrames {
+            from,
+            count: count as usize,
+        }))
     }
 
-    /// The world placement of the end of `path` at `time` seconds.
-    fn placement_at(&self, path: &[usize], time: f64) -> Result<Placement, SceneError> {
-        let mut placement = Placement::IDENTITY;
-        for &n in path {
-            let node = &self.nodes[n];
-            let mut local = local_placement(self.file, node)?;
-            if let Some(channels) = self.channels.get(&n) {
-                if let Some(t) = &channels.translation {
-                    local.translation = t.at(time, |a, b, u| a.lerp(b, u));
-                }
-                if let Some(r) = &channels.rotation {
-                    local.rotation = r.at(time, |a, b, u| a.slerp(b, u));
-                }
-            }
-            placement = placement.then(&local).ok_or_else(|| {
-                let message = "an ancestor's non-uniform scale and this node's animated rotation \
-                               make a shear";
-                error(self.file, node_path(node), message)
-            })?;
+    /// The local transform of node `n` at `time` seconds: its own, with its animated translation
+    /// and rotation (lerped, slerped) in place of its TRS's.
+    pub(super) fn local_at(&self, n: usize, time: f64) -> Result<Pose, SceneError> {
+        let local = local_pose(self.file, &self.nodes[n])?;
+        let Some(channels) = self.channels.get(&n) else {
+            return Ok(local);
+        };
+        let Pose::Placed(mut local) = local else {
+            // A node with a matrix is not animated (glTF 2.0 §5.25: a targeted node has TRS).
+            return Ok(local);
+        };
+        if let Some(t) = &channels.translation {
+            local.translation = t.at(time, |a, b, u| a.lerp(b, u));
         }
-        Ok(placement)
+        if let Some(r) = &channels.rotation {
+            local.rotation = r.at(time, |a, b, u| a.slerp(b, u));
+        }
+        Ok(Pose::Placed(local))
     }
+
+    /// The world transform of the end of `path` at `time` seconds.
+    fn pose_at(&self, path: &[usize], time: f64) -> Result<Pose, SceneError> {
+        let mut pose = Pose::IDENTITY;
+        for &n in path {
+            pose = pose.then(&self.local_at(n, time)?);
+        }
+        Ok(pose)
+    }
+}
+
+/// A sampler's key times, whether it steps, and its channel.
+struct SamplerTimes<'a> {
+    times: &'a [f64],
+    step: bool,
+    channel: &'a str,
+}
+
+impl<T> Sampler<T> {
+    fn key_times(&self) -> SamplerTimes<'_> {
+        SamplerTimes {
+            times: &self.times,
+            step: self.step,
+            channel: &self.channel,
+        }
+    }
+}
+
+/// `count` whole frames from frame `from` on.
+struct StepFrames {
+    from: f64,
+    count: usize,
+}
+
+impl StepFrames {
+    fn frames(&self) -> impl Iterator<Item = f64> + '_ {
+        (0..self.count).map(|k| self.from + k as f64)
+    }
+}
+
+/// The key at `frame` of a pose: an instance's translation and rotation, and with `affine` its
+/// scale and inner rotation too; a camera's rigid part. `None` when the pose is singular or its
+/// translation beyond [`MAX_COORDINATE`].
+fn key_of(pose: &Pose, frame: f64, tracked: Tracked, affine: bool) -> Option<Key> {
+    let (translation, rotation, shape) = match tracked {
+        Tracked::Instance => {
+            let instance = pose.instance()?;
+            let shape = affine.then(|| Shape {
+                scale: instance.scale,
+                inner: instance.inner.unwrap_or(Quaternion::IDENTITY),
+            });
+            (instance.translation, instance.rotation, shape)
+        }
+        Tracked::Camera => {
+            let (rigid, _) = pose.rigid()?;
+            (rigid.translation, rigid.rotation, None)
+        }
+    };
+    (translation.abs().max_element() <= MAX_COORDINATE).then_some(Key {
+        frame,
+        position: translation,
+        rotation,
+        shape,
+    })
 }

@@ -12,13 +12,13 @@ mod meshes;
 mod nodes;
 
 use accessors::check_accessors;
-use animation::{channels, Animator};
+use animation::{channels, Animator, Tracked};
 use buffers::buffers;
 use cameras::choose_camera;
 use document::{check_indices, parse, unknown_extensions};
 use materials::{base_color_textures, material};
 use meshes::mesh;
-use nodes::{Placement, Walk};
+use nodes::Walk;
 
 use super::budget::mesh_bytes;
 use super::Lighting;
@@ -32,7 +32,7 @@ use std::path::Path;
 
 /// The image width when neither the scene nor the flags give a size (the height follows the
 /// camera's aspect ratio).
-const DEFAULT_WIDTH: u32 = 640;
+pub(super) const DEFAULT_WIDTH: u32 = 640;
 
 /// How a glTF file is read: which camera, and how many frames a second of its animation holds.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -89,6 +89,24 @@ pub fn load(
     options: &GltfOptions,
     budget: &mut LoadBudget,
 ) -> Result<Scene, SceneError> {
+    read(path, options, Looking::Through, budget)
+}
+
+/// Whether a file is read to be looked at through its camera, or for its meshes only (the
+/// framing camera then stands in, and the file's cameras are not looked at).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Looking {
+    Through,
+    Nowhere,
+}
+
+/// [`load`], looking through the file's camera or not.
+fn read(
+    path: &Path,
+    options: &GltfOptions,
+    looking: Looking,
+    budget: &mut LoadBudget,
+) -> Result<Scene, SceneError> {
     let (choice, size) = (&options.camera, None::<(u32, u32)>);
     let (root, blob) = {
         let bytes = std::fs::read(path)
@@ -127,24 +145,11 @@ pub fn load(
         .collect::<Result<Vec<_>, _>>()?;
     let (channels, channel_bytes) =
         channels(path, &document, &buffers.bytes, &mut warnings, budget)?;
-    let mut walk = Walk {
-        file: path,
-        budget,
-        visited: vec![false; root.nodes.len()],
-        parents: vec![None; root.nodes.len()],
-        instances: Vec::new(),
-        instance_nodes: Vec::new(),
-        cameras: Vec::new(),
-        lights: Vec::new(),
-        warnings: Vec::new(),
-        path: Vec::new(),
-    };
+    let mut walk = Walk::new(path, root.nodes.len(), &meshes, budget);
     let scene = document
         .default_scene()
         .or_else(|| document.scenes().next());
-    for node in scene.iter().flat_map(|s| s.nodes()) {
-        walk.visit(&node, &Placement::IDENTITY)?;
-    }
+    walk.walk(&document, scene.iter().flat_map(|s| s.nodes()))?;
     let Walk {
         parents,
         instances,
@@ -164,7 +169,7 @@ pub fn load(
     };
     let mut animation = Animation::default();
     for (i, &node) in instance_nodes.iter().enumerate() {
-        if let Some(track) = animator.track(node, budget)? {
+        if let Some(track) = animator.track(node, Tracked::Instance, budget)? {
             animation.instances.push((i, track));
         }
     }
@@ -172,17 +177,14 @@ pub fn load(
         warnings.push(format!("{}: {warning}", path.display()));
     }
     let bounds = world_bounds(&meshes, &instances);
-    let chosen = choose_camera(path, &document, &cameras, choice)?;
+    let chosen = match looking {
+        Looking::Through => choose_camera(path, &document, &cameras, choice, &mut warnings)?,
+        Looking::Nowhere => None,
+    };
     let (camera, framed_bounds) = match chosen {
-        Some((placement, yfov, aspect, node)) => {
-            animation.camera = animator.track(node, budget)?;
-            let (width, height) = size.unwrap_or_else(|| {
-                let aspect = aspect.filter(|a| *a > 0.0).unwrap_or(4.0 / 3.0);
-                (
-                    DEFAULT_WIDTH,
-                    ((f64::from(DEFAULT_WIDTH) / aspect).round() as u32).max(1),
-                )
-            });
+        Some((placement, yfov, asked_size, node)) => {
+            animation.camera = animator.track(node, Tracked::Camera, budget)?;
+            let (width, height) = size.unwrap_or(asked_size);
             let camera = Camera::new(
                 placement.translation,
                 placement.rotation,
@@ -221,14 +223,15 @@ pub fn load(
 /// A glTF file as one mesh named `name` (a TOML `[[mesh]] path = "model.glb"`): every mesh its
 /// default scene places, baked into the file's space by its node (mirrored ones with their
 /// windings flipped, so that normals stay outward), with the file's materials. Its camera,
-/// lights and animation are not used (the file is loaded at frame 0). The baked mesh is reserved
+/// lights and animation are not used (the file is loaded at frame 0; its cameras are not looked at,
+/// so an orthographic one is no error). The baked mesh is reserved
 /// before it is made, and the file's own meshes given back once it is.
 pub fn baked_mesh(
     path: &Path,
     name: &str,
     budget: &mut LoadBudget,
 ) -> Result<(Mesh, Vec<String>, Vec<InputFile>), SceneError> {
-    let scene = load(path, &GltfOptions::default(), budget)?;
+    let scene = read(path, &GltfOptions::default(), Looking::Nowhere, budget)?;
     let placed = |count: fn(&Mesh) -> usize| -> usize {
         (scene.instances.iter())
             .map(|i| count(&scene.meshes[i.mesh]))

@@ -174,6 +174,7 @@ impl Context<'_> {
                     Some(q) => self.unit_quaternion(&field("rotation"), q)?,
                     None => rotation,
                 },
+                shape: None,
             });
         }
         Track::new(parsed).map(Some).ok_or_else(|| {
