@@ -251,7 +251,8 @@ impl<'a> Walk<'a> {
                     warned_singular = singular_ancestor;
                     let singular = &nodes[singular_ancestor.unwrap_or(node.index())];
                     self.warnings.push(format!(
-                        "{}: {}: its world transform is singular (a zero scale) or not finite;                          what it and the nodes below it place is left out",
+                        "{}: {}: its world transform is singular (a zero scale) or not finite; \
+                         what it and the nodes below it place is left out",
                         self.file.display(),
                         node_path(singular)
                     ));
@@ -283,7 +284,8 @@ impl<'a> Walk<'a> {
         error(
             self.file,
             at,
-            "is reached a second time: glTF nodes form trees, in which a node has one parent              at most and a scene lists only roots",
+            "is reached a second time: glTF nodes form trees, in which a node has one parent \
+             at most and a scene lists only roots",
         )
     }
 
@@ -322,7 +324,8 @@ impl<'a> Walk<'a> {
             let (rigid, dropped) = pose.rigid().expect("a regular pose");
             if dropped {
                 self.warnings.push(format!(
-                    "{}: {at}: a camera's world transform has a scale, shear or mirror; the camera                      takes only its rotation and translation",
+                    "{}: {at}: a camera's world transform has a scale, shear or mirror; the camera \
+                     takes only its rotation and translation",
                     self.file.display()
                 ));
             }
