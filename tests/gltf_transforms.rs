@@ -406,6 +406,17 @@ fn transforms_beyond_the_range_are_errors_naming_the_node() {
             "nodes[1] ('Far').matrix",
         ),
         (
+            // 1e38⁹ overflows f64: the composed scale is infinite.
+            json!([{"name": "Huge", "scale": [1e38, 1e38, 1e38], "children": [3]}, {"name": "Spare"},
+                   camera_node(), {"scale": [1e38, 1e38, 1e38], "children": [4]},
+                   {"scale": [1e38, 1e38, 1e38], "children": [5]}, {"scale": [1e38, 1e38, 1e38], "children": [6]},
+                   {"scale": [1e38, 1e38, 1e38], "children": [7]}, {"scale": [1e38, 1e38, 1e38], "children": [8]},
+                   {"scale": [1e38, 1e38, 1e38], "children": [9]}, {"scale": [1e38, 1e38, 1e38], "children": [10]},
+                   {"name": "Infinite", "mesh": 0, "scale": [1e38, 1e38, 1e38]}]),
+            json!({}),
+            "nodes[10] ('Infinite')",
+        ),
+        (
             json!([{"name": "Root", "children": [1]},
                    {"mesh": 0, "name": "Distant", "translation": [1e16, 0.0, 0.0]}, camera_node()]),
             json!({}),

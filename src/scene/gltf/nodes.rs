@@ -103,6 +103,14 @@ impl Pose {
         }
     }
 
+    /// Whether every number of the map is finite (a long chain of large scales overflows `f64`).
+    fn is_finite(&self) -> bool {
+        match self {
+            Pose::Placed(p) => p.translation.is_finite() && p.scale.is_finite(),
+            Pose::Affine(a) => a.translation.is_finite() && a.linear.is_finite(),
+        }
+    }
+
     /// The translation (the image of the node's origin).
     pub(super) fn translation(&self) -> DVec3 {
         match self {
@@ -245,6 +253,9 @@ impl<'a> Walk<'a> {
             let singular_ancestor =
                 (pending.singular_ancestor).or_else(|| instance.is_none().then_some(node.index()));
             let places = node.mesh().is_some() || node.camera().is_some() || node.light().is_some();
+            if places && !pose.is_finite() {
+                self.within_range(&at, "places what it holds", f64::INFINITY)?;
+            }
             match instance {
                 Some(instance) => self.place(node, &pose, instance, &at)?,
                 None if places && warned_singular != singular_ancestor => {
