@@ -101,9 +101,9 @@ fn cube_corners() -> Vec<f32> {
 }
 
 /// A glTF document holding the cube as mesh 0 and a perspective camera 0 (`yfov` 0.7, 4:3), with
-/// `nodes`, the default scene's `roots`, and `more` (accessors of floats appended by
-/// [`with_floats`]) merged in.
-fn cube_gltf(nodes: Value, roots: Value, floats: &[Vec<f32>], more: Value) -> String {
+/// `nodes`, the default scene's `roots`, accessors 1, 2, … of `floats` (each its type and
+/// values), and the fields of `more`.
+fn cube_gltf(nodes: Value, roots: Value, floats: &[(&str, Vec<f32>)], more: Value) -> String {
     let mut accessors = vec![json!({"bufferView": 0, "componentType": 5126, "count": 36,
         "type": "VEC3", "min": [-0.5, -0.5, -0.5], "max": [0.5, 0.5, 0.5]})];
     let mut views = vec![json!({"buffer": 0, "byteLength": 36 * 12})];
@@ -111,13 +111,16 @@ fn cube_gltf(nodes: Value, roots: Value, floats: &[Vec<f32>], more: Value) -> St
         .iter()
         .flat_map(|f| f.to_le_bytes())
         .collect();
-    for (k, array) in floats.iter().enumerate() {
-        let kind = if k % 2 == 0 { "SCALAR" } else { "VEC4" };
-        let width = if k % 2 == 0 { 1 } else { 4 };
+    for (kind, array) in floats {
+        let width = match *kind {
+            "SCALAR" => 1,
+            "VEC3" => 3,
+            _ => 4,
+        };
         views.push(json!({"buffer": 0, "byteOffset": bytes.len(), "byteLength": array.len() * 4}));
         let mut accessor = json!({"bufferView": views.len() - 1, "componentType": 5126,
             "count": array.len() / width, "type": kind});
-        if k % 2 == 0 {
+        if width == 1 {
             let lo = array.iter().copied().fold(f32::INFINITY, f32::min);
             let hi = array.iter().copied().fold(f32::NEG_INFINITY, f32::max);
             (accessor["min"], accessor["max"]) = (json!([lo]), json!([hi]));
@@ -527,8 +530,8 @@ fn step_keys_far_apart_are_an_error_naming_the_channel() {
         "target": {"node": 0, "path": "rotation"}}],
         "samplers": [{"input": 1, "output": 2, "interpolation": "STEP"}]}]});
     let floats = [
-        vec![-1e30f32, 1e30],
-        vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0],
+        ("SCALAR", vec![-1e30f32, 1e30]),
+        ("VEC4", vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0]),
     ];
     write(
         d,
@@ -623,11 +626,14 @@ fn a_rotating_child_of_a_stretched_parent_follows_its_keys() {
         })
         .collect();
     let floats = [
-        vec![0.0f32, 1.0, 2.0],
-        keys.iter()
-            .flatten()
-            .map(|&x| x as f32)
-            .collect::<Vec<f32>>(),
+        ("SCALAR", vec![0.0f32, 1.0, 2.0]),
+        (
+            "VEC4",
+            keys.iter()
+                .flatten()
+                .map(|&x| x as f32)
+                .collect::<Vec<f32>>(),
+        ),
     ];
     let animation = json!({"animations": [{"channels": [{"sampler": 0,
         "target": {"node": 1, "path": "rotation"}}],
@@ -679,5 +685,63 @@ fn a_rotating_child_of_a_stretched_parent_follows_its_keys() {
             "--height",
             "24",
         ],
+    );
+}
+
+/// A `scale` channel moves the instance's scale: at each key's frame the node's matrix with that
+/// key's scale; one with a zero key (which no instance can be) is left out with a warning.
+#[test]
+fn scale_channels_are_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let nodes = json!([{"name": "Turn", "rotation": rotation([0.0, 1.0, 0.0], 30.0), "children": [1]},
+                       {"mesh": 0, "name": "Grow", "rotation": rotation([1.0, 0.0, 0.0], 20.0)},
+                       camera_node()]);
+    let scales = [[1.0f32, 1.0, 1.0], [2.0, 0.5, 1.0]];
+    let animation = |scales: &[[f32; 3]]| {
+        let floats = [
+            ("SCALAR", vec![0.0f32, 1.0]),
+            ("VEC3", scales.iter().flatten().copied().collect()),
+        ];
+        let more = json!({"animations": [{"channels": [{"sampler": 0,
+            "target": {"node": 1, "path": "scale"}}],
+            "samplers": [{"input": 1, "output": 2}]}]});
+        cube_gltf(nodes.clone(), json!([0, 2]), &floats, more)
+    };
+    let file = write(d, "grow.gltf", &animation(&scales));
+    let mut scene = Scene::load(&file).unwrap();
+    let p = DVec3::new(0.5, -0.5, 0.5);
+    for (k, scale) in scales.iter().enumerate() {
+        scene.set_frame(24.0 * k as f64);
+        let mut node = nodes[1].clone();
+        node["scale"] = json!(scale);
+        let expected = (local_matrix(&nodes[0]) * local_matrix(&node)).transform_point3(p);
+        let ours = scene.instances[0].transform.world_from_local_point(p);
+        assert!(
+            ours.distance(expected) < 1e-14,
+            "key {k}: {ours} vs {expected}"
+        );
+    }
+    write(
+        d,
+        "flat.gltf",
+        &animation(&[[1.0, 1.0, 1.0], [0.0, 1.0, 1.0]]),
+    );
+    let stderr = quatrace_ok(
+        d,
+        &[
+            "render",
+            "flat.gltf",
+            "-o",
+            "f.exr",
+            "--width",
+            "32",
+            "--height",
+            "24",
+        ],
+    );
+    assert!(
+        stderr.contains("animations[0].channels[0]") && stderr.contains("zero"),
+        "{stderr}"
     );
 }

@@ -1,8 +1,8 @@
-//! glTF animation: the translation and rotation channels of nodes, read and sampled, and the
-//! tracks of the meshes and cameras below the animated nodes.
+//! glTF animation: the translation, rotation and scale channels of nodes, read and sampled, and
+//! the tracks of the meshes and cameras below the animated nodes.
 
 use super::error;
-use super::nodes::{local_pose, node_path, Pose};
+use super::nodes::{local_pose, node_path, Pose, SMALLEST_SCALE};
 use crate::quat::Quaternion;
 use crate::scene::budget::bytes_of;
 use crate::scene::{Key, LoadBudget, SceneError, Shape, Track, MAX_COORDINATE};
@@ -10,7 +10,7 @@ use glam::DVec3;
 use std::collections::HashMap;
 use std::path::Path;
 
-/// A node's animated translation or rotation: key times in seconds and values, LINEAR (lerp,
+/// A node's animated translation, rotation or scale: key times in seconds and values, LINEAR (lerp,
 /// slerp) or STEP, and the channel it is read from (`animations[a].channels[c]`).
 pub(super) struct Sampler<T> {
     pub(super) channel: String,
@@ -41,10 +41,17 @@ impl<T: Copy> Sampler<T> {
 pub(super) struct NodeChannels {
     pub(super) translation: Option<Sampler<DVec3>>,
     pub(super) rotation: Option<Sampler<Quaternion>>,
+    pub(super) scale: Option<Sampler<DVec3>>,
 }
 
-/// Every node's translation and rotation channels, by node index (scale and weights channels and
-/// CUBICSPLINE interpolation are warned about and left out), and the bytes reserved for them
+/// An accessor's `VEC3` values in `f64`.
+fn vectors(values: impl Iterator<Item = [f32; 3]>) -> Vec<DVec3> {
+    values.map(|v| DVec3::from(v.map(f64::from))).collect()
+}
+
+/// Every node's translation, rotation and scale channels, by node index (weights channels, scale
+/// channels with a zero key and CUBICSPLINE interpolation are warned about and left out), and the
+/// bytes reserved for them
 /// (each channel's key times and values, before they are read).
 pub(super) fn channels(
     file: &Path,
@@ -97,8 +104,7 @@ pub(super) fn channels(
             let node = nodes.entry(channel.target().node().index()).or_default();
             match reader.read_outputs().ok_or_else(|| no_data("output"))? {
                 ReadOutputs::Translations(values) => {
-                    let values: Vec<DVec3> =
-                        values.map(|v| DVec3::from(v.map(f64::from))).collect();
+                    let values = vectors(values);
                     counted(values.len())?;
                     if !values.iter().all(|v| v.is_finite()) {
                         return Err(bad_value("holds a translation that is not finite"));
@@ -127,8 +133,32 @@ pub(super) fn channels(
                         step,
                     });
                 }
-                _ => warnings.push(format!(
-                    "{}: {at}: only translation and rotation are animated; this channel is left out",
+                ReadOutputs::Scales(values) => {
+                    let values = vectors(values);
+                    counted(values.len())?;
+                    if !values.iter().all(|v| v.is_finite()) {
+                        return Err(bad_value("holds a scale that is not finite"));
+                    }
+                    if values
+                        .iter()
+                        .any(|v| !(v.abs().min_element() >= SMALLEST_SCALE))
+                    {
+                        warnings.push(format!(
+                            "{}: {at}: a scale key is zero (an instance cannot be singular); this \
+                             channel is left out",
+                            file.display()
+                        ));
+                        continue;
+                    }
+                    node.scale = Some(Sampler {
+                        channel: at,
+                        times,
+                        values,
+                        step,
+                    });
+                }
+                ReadOutputs::MorphTargetWeights(_) => warnings.push(format!(
+                    "{}: {at}: morph target weights are not animated; this channel is left out",
                     file.display()
                 )),
             }
@@ -138,7 +168,7 @@ pub(super) fn channels(
 }
 
 /// Reserves what reading `channel` (at `at`) takes, from its accessors' counts: its key times
-/// and, for a translation or a rotation, its values. Returns the bytes reserved.
+/// and, for a translation, a rotation or a scale, its values. Returns the bytes reserved.
 pub(super) fn reserve_channel(
     file: &Path,
     at: &str,
@@ -148,7 +178,7 @@ pub(super) fn reserve_channel(
     use gltf::animation::Property;
     use std::mem::size_of;
     let value = match channel.target().property() {
-        Property::Translation => size_of::<DVec3>(),
+        Property::Translation | Property::Scale => size_of::<DVec3>(),
         Property::Rotation => size_of::<Quaternion>(),
         _ => 0,
     };
@@ -206,7 +236,8 @@ impl Animator<'_> {
             .flat_map(|c| {
                 let t = c.translation.as_ref().map(Sampler::key_times);
                 let r = c.rotation.as_ref().map(Sampler::key_times);
-                t.into_iter().chain(r)
+                let s = c.scale.as_ref().map(Sampler::key_times);
+                t.into_iter().chain(r).chain(s)
             })
             .collect();
         let frames = self.step_frames(&samplers)?;
@@ -236,14 +267,14 @@ impl Animator<'_> {
                 format!("more than {MAX_KEYS} keys for one object"),
             ));
         }
-        let poses = (times.iter())
-            .map(|&time| self.pose_at(path, time))
-            .collect::<Result<Vec<Pose>, _>>()?;
-        let affine =
-            tracked == Tracked::Instance && poses.iter().any(|p| matches!(p, Pose::Affine(_)));
+        // Each key with its shape, kept only if some pose is affine or a scale moves (a rigid
+        // track's keys are as they were: translation and rotation).
+        let mut affine = animated.iter().any(|c| c.scale.is_some());
         let mut keys = Vec::with_capacity(times.len());
-        for (&time, pose) in times.iter().zip(&poses) {
-            let key = key_of(pose, time * self.fps, tracked, affine).ok_or_else(|| {
+        for &time in &times {
+            let pose = self.pose_at(path, time)?;
+            affine |= matches!(pose, Pose::Affine(_));
+            let key = key_of(&pose, time * self.fps, tracked).ok_or_else(|| {
                 let message = format!(
                     "at {time} s of its animation its world transform is singular or places it \
                      beyond the supported coordinate magnitude {MAX_COORDINATE:e}"
@@ -251,6 +282,9 @@ impl Animator<'_> {
                 error(self.file, &at, message)
             })?;
             keys.push(key);
+        }
+        if !affine {
+            keys.iter_mut().for_each(|k| k.shape = None);
         }
         budget.release(bytes - bytes_of(&keys, keys.len() as u64));
         Ok(Track::new(keys))
@@ -302,8 +336,8 @@ impl Animator<'_> {
         }))
     }
 
-    /// The local transform of node `n` at `time` seconds: its own, with its animated translation
-    /// and rotation (lerped, slerped) in place of its TRS's.
+    /// The local transform of node `n` at `time` seconds: its own, with its animated translation,
+    /// rotation and scale (lerped, slerped, lerped) in place of its TRS's.
     pub(super) fn local_at(&self, n: usize, time: f64) -> Result<Pose, SceneError> {
         let local = local_pose(self.file, &self.nodes[n])?;
         let Some(channels) = self.channels.get(&n) else {
@@ -318,6 +352,9 @@ impl Animator<'_> {
         }
         if let Some(r) = &channels.rotation {
             local.rotation = r.at(time, |a, b, u| a.slerp(b, u));
+        }
+        if let Some(s) = &channels.scale {
+            local.scale = s.at(time, |a, b, u| a.lerp(b, u));
         }
         Ok(Pose::Placed(local))
     }
@@ -361,18 +398,18 @@ impl StepFrames {
     }
 }
 
-/// The key at `frame` of a pose: an instance's translation and rotation, and with `affine` its
-/// scale and inner rotation too; a camera's rigid part. `None` when the pose is singular or its
+/// The key at `frame` of a pose: an instance's translation, rotation, scale and inner rotation
+/// (the identity for a placement); a camera's rigid part. `None` when the pose is singular or its
 /// translation beyond [`MAX_COORDINATE`].
-fn key_of(pose: &Pose, frame: f64, tracked: Tracked, affine: bool) -> Option<Key> {
+fn key_of(pose: &Pose, frame: f64, tracked: Tracked) -> Option<Key> {
     let (translation, rotation, shape) = match tracked {
         Tracked::Instance => {
             let instance = pose.instance()?;
-            let shape = affine.then(|| Shape {
+            let shape = Shape {
                 scale: instance.scale,
                 inner: instance.inner.unwrap_or(Quaternion::IDENTITY),
-            });
-            (instance.translation, instance.rotation, shape)
+            };
+            (instance.translation, instance.rotation, Some(shape))
         }
         Tracked::Camera => {
             let (rigid, _) = pose.rigid()?;

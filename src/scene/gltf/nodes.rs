@@ -72,7 +72,7 @@ impl Affine {
 
 /// The smallest singular value a placed node's world transform may have (the TOML instances'
 /// smallest scale); below it the node is singular and what it places is left out.
-const SMALLEST_SCALE: f64 = 1e-12;
+pub(super) const SMALLEST_SCALE: f64 = 1e-12;
 
 /// A node's transform, local or world: a [`Placement`] as long as the quaternion composition
 /// carries the product, else an [`Affine`] map (exact for any product).
