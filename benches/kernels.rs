@@ -32,6 +32,7 @@ fn kernels(c: &mut Criterion) {
         rotation,
         scale: DVec3::new(0.7, 1.3, 0.9),
         mirror: None,
+        inner: None,
     };
     let direction = camera.ray_direction(960.5, 540.5);
     c.bench_function("instance_ray_transform", |b| {
