@@ -21,13 +21,10 @@ pub(super) fn choose_camera(
     choice: &CameraChoice,
     warnings: &mut Vec<String>,
 ) -> Result<Option<ChosenCamera>, SceneError> {
-    let is_perspective = |c: usize| {
-        let camera = document.cameras().nth(c).expect("checked index");
-        matches!(
-            camera.projection(),
-            gltf::camera::Projection::Perspective(_)
-        )
-    };
+    let perspective: Vec<bool> = (document.cameras())
+        .map(|c| matches!(c.projection(), gltf::camera::Projection::Perspective(_)))
+        .collect();
+    let is_perspective = |c: usize| perspective[c];
     let found = match choice {
         CameraChoice::First => {
             let found = cameras.iter().find(|&&(_, c, _)| is_perspective(c));
