@@ -478,7 +478,7 @@ fn a_node_listed_twice_is_an_error_naming_it() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(
-        stderr.contains("nodes[40] ('n40')") && stderr.contains("second time"),
+        stderr.contains("nodes[1] ('n1')") && stderr.contains("second time"),
         "{stderr}"
     );
     let cycle =

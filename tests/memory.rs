@@ -556,7 +556,8 @@ fn each_node_is_placed_once_and_a_deep_hierarchy_costs_no_memory_per_level() {
             .replacen("\"nodes\":[]", &format!("\"nodes\":[{nodes}]"), 1);
         fs::write(dir.path().join(name), text).unwrap();
     };
-    // 20 nodes each naming the next twice: 2²⁰ paths to the last in 1 kB.
+    // 20 nodes each naming the next twice: 2²⁰ paths to the last in 1 kB (refused at the first
+    // node listed twice, nodes[1]).
     let twice: String = (1..=20)
         .map(|n| format!("{{\"children\":[{n},{n}]}},"))
         .collect();
@@ -571,7 +572,7 @@ fn each_node_is_placed_once_and_a_deep_hierarchy_costs_no_memory_per_level() {
         "0.1",
     ];
     let run = measured(dir.path(), &args);
-    assert_refused_within(&run, gib(0.1), "nodes[20]", "is reached a second time");
+    assert_refused_within(&run, gib(0.1), "nodes[1]", "is reached a second time");
     // 100 chains of 1000 nodes, each with the mesh a step along its parent's: 10⁵ instances 1 to
     // 1000 nodes deep, in 6 MB (written as text: this process stays small).
     let chains: Vec<String> = (0..100_000)

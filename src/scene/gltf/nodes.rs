@@ -9,6 +9,7 @@ use crate::scene::Light;
 use crate::scene::{Instance, LoadBudget, Mesh, SceneError, MAX_COORDINATE};
 use crate::transform::InstanceTransform;
 use glam::{DMat3, DQuat, DVec3, Vec3};
+use std::mem::size_of;
 use std::path::Path;
 
 /// A node's placement: `T + q (S ⊙ p) q*` (the instance convention).
@@ -196,7 +197,6 @@ pub(super) struct Walk<'a> {
 /// singular node above it (whose leaving out is warned about once).
 struct Pending {
     node: usize,
-    parent: Option<usize>,
     pose: Pose,
     singular_ancestor: Option<usize>,
 }
@@ -224,7 +224,9 @@ impl<'a> Walk<'a> {
     }
 
     /// Walks the trees under `roots`, depth first and in the order of the children (an explicit
-    /// stack: any depth, each node once), placing what their nodes hold.
+    /// stack: any depth), placing what their nodes hold. Each node is marked when it is pushed, so
+    /// a node listed twice (a cycle, a shared child, a root that is also a child) is an error at
+    /// once and the stack never holds more than the document's nodes.
     pub(super) fn walk<'d>(
         &mut self,
         document: &'d gltf::Document,
@@ -232,22 +234,14 @@ impl<'a> Walk<'a> {
     ) -> Result<(), SceneError> {
         let nodes: Vec<gltf::Node> = document.nodes().collect();
         let roots: Vec<gltf::Node> = roots.into_iter().collect();
-        let mut stack: Vec<Pending> = (roots.iter().rev())
-            .map(|root| Pending {
-                node: root.index(),
-                parent: None,
-                pose: Pose::IDENTITY,
-                singular_ancestor: None,
-            })
-            .collect();
+        let mut stack = Vec::new();
+        for root in roots.iter().rev() {
+            self.push(&mut stack, root, None, Pose::IDENTITY, None)?;
+        }
         let mut warned_singular = None;
         while let Some(pending) = stack.pop() {
             let node = &nodes[pending.node];
             let at = node_path(node);
-            if std::mem::replace(&mut self.visited[node.index()], true) {
-                return Err(self.revisited(&pending, &at));
-            }
-            self.parents[node.index()] = pending.parent;
             let pose = pending.pose.then(&local_pose(self.file, node)?);
             let instance = pose.instance();
             let singular_ancestor =
@@ -271,21 +265,51 @@ impl<'a> Walk<'a> {
                 None => {}
             }
             let children: Vec<gltf::Node> = node.children().collect();
-            stack.extend(children.iter().rev().map(|child| Pending {
-                node: child.index(),
-                parent: Some(node.index()),
-                pose,
-                singular_ancestor,
-            }));
+            for child in children.iter().rev() {
+                self.push(
+                    &mut stack,
+                    child,
+                    Some(node.index()),
+                    pose,
+                    singular_ancestor,
+                )?;
+            }
         }
+        let pushed = self.visited.iter().filter(|&&v| v).count();
+        self.budget
+            .release((pushed * (size_of::<Pending>() + size_of::<usize>())) as u64);
+        Ok(())
+    }
+
+    /// Pushes `node` (a child of `parent`, whose world pose is `pose`) onto the walk's stack,
+    /// marking it visited: an error if it already is.
+    fn push(
+        &mut self,
+        stack: &mut Vec<Pending>,
+        node: &gltf::Node,
+        parent: Option<usize>,
+        pose: Pose,
+        singular_ancestor: Option<usize>,
+    ) -> Result<(), SceneError> {
+        if std::mem::replace(&mut self.visited[node.index()], true) {
+            return Err(self.revisited(node, parent));
+        }
+        self.parents[node.index()] = parent;
+        self.reserve::<Pending>(&node_path(node), "walking the node tree")?;
+        stack.push(Pending {
+            node: node.index(),
+            pose,
+            singular_ancestor,
+        });
         Ok(())
     }
 
     /// The error for a node reached a second time: a cycle if it is an ancestor of the node
     /// listing it, else a node with two parents.
-    fn revisited(&self, pending: &Pending, at: &str) -> SceneError {
-        let mut ancestors = std::iter::successors(pending.parent, |&n| self.parents[n]);
-        if ancestors.any(|n| n == pending.node) {
+    fn revisited(&self, node: &gltf::Node, parent: Option<usize>) -> SceneError {
+        let at = node_path(node);
+        let mut ancestors = std::iter::successors(parent, |&n| self.parents[n]);
+        if ancestors.any(|n| n == node.index()) {
             return error(
                 self.file,
                 at,
@@ -381,7 +405,7 @@ fn mesh_bounds(mesh: &Mesh) -> (DVec3, DVec3) {
 impl Walk<'_> {
     /// Reserves what a `T` met at `at` takes, with its node's index.
     fn reserve<T>(&mut self, at: &str, what: &str) -> Result<(), SceneError> {
-        let bytes = std::mem::size_of::<T>() + std::mem::size_of::<usize>();
+        let bytes = size_of::<T>() + size_of::<usize>();
         self.budget.reserve(self.file, at, what, bytes as u64)
     }
 
