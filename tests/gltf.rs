@@ -666,7 +666,7 @@ fn a_textured_gltf_shows_the_colours_of_the_same_plane_as_obj_and_mtl() {
     let mut uri_doc = json("textured.gltf");
     let png = fs::read(gltf_dir().join("texture.png")).unwrap();
     uri_doc["images"][0]["uri"] = format!("data:image/png;base64,{}", base64_encode(&png)).into();
-    uri_doc["buffers"][0]["uri"] = gltf_dir().join("textured.bin").to_str().unwrap().into();
+    fs::copy(gltf_dir().join("textured.bin"), d.join("textured.bin")).unwrap();
     fs::write(d.join("embedded.gltf"), uri_doc.to_string()).unwrap();
     let size = [
         "--width",

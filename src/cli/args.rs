@@ -28,6 +28,12 @@ pub(super) struct SceneArgs {
     #[arg(long, value_name = "FPS", value_parser = positive)]
     pub(super) fps: Option<f64>,
 
+    /// Let a glTF file's buffers and images be files outside its folder (absolute URIs, or ones
+    /// climbing out with ..), which are refused otherwise (also a TOML's [gltf]
+    /// allow_outside_uris = true).
+    #[arg(long)]
+    pub(super) allow_outside_uris: bool,
+
     /// Image width in pixels, overriding the scene's [image] width (1..=32768).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_IMAGE_SIDE)))]
     pub(super) width: Option<u32>,
@@ -166,6 +172,7 @@ pub(super) fn load(
             None => crate::scene::gltf::CameraChoice::First,
         },
         fps: input.fps,
+        allow_outside_uris: input.allow_outside_uris,
     };
     let mut scene = match &input.scene {
         Some(path) => Scene::load_with(path, LoadBudget::new(limit), &gltf)?,

@@ -22,7 +22,7 @@ pub(super) struct Buffers {
 pub(super) fn buffers(
     path: &Path,
     root: &mut json::Root,
-    base: &Path,
+    base: &UriBase,
     mut blob: Option<Vec<u8>>,
     inputs: &mut Vec<InputFile>,
     budget: &mut LoadBudget,
@@ -79,18 +79,22 @@ pub(super) fn buffers(
     Ok(out)
 }
 
-/// Whether each buffer view is named by an accessor or an image (the others are never read).
+/// Whether each buffer view is named by an accessor (as its elements or its sparse indices or
+/// values) or an image (the others are never read).
 pub(super) fn named_views(root: &json::Root) -> Vec<bool> {
     let mut named = vec![false; root.buffer_views.len()];
     let accessors = root.accessors.iter().filter_map(|a| a.buffer_view);
+    let sparse = (root.accessors.iter().filter_map(|a| a.sparse.as_ref()))
+        .flat_map(|s| [s.indices.buffer_view, s.values.buffer_view]);
     let images = root.images.iter().filter_map(|i| i.buffer_view);
-    for view in accessors.chain(images) {
+    for view in accessors.chain(sparse).chain(images) {
         named[view.value()] = true;
     }
     named
 }
 
-/// Checks that `views` (those of one buffer) lie inside its `held` bytes.
+/// Checks that `views` (those of one buffer) lie inside its `held` bytes, their ends computed
+/// without wrapping.
 pub(super) fn check_views(
     path: &Path,
     root: &json::Root,
@@ -98,19 +102,28 @@ pub(super) fn check_views(
     held: u64,
 ) -> Result<(), SceneError> {
     for &v in views {
-        let end = view_range(&root.buffer_views[v]).end;
-        if end > held {
-            return Err(error(
-                path,
-                format!("bufferViews[{v}]"),
-                format!("runs to byte {end}, past the end of its buffer ({held} bytes)"),
-            ));
+        let view = &root.buffer_views[v];
+        let start = view.byte_offset.map_or(0, |o| o.0);
+        match start.checked_add(view.byte_length.0) {
+            Some(end) if end <= held => {}
+            _ => {
+                return Err(error(
+                    path,
+                    format!("bufferViews[{v}]"),
+                    format!(
+                        "its {} bytes from byte {start} run past the end of its buffer ({held} \
+                         bytes)",
+                        view.byte_length.0
+                    ),
+                ))
+            }
         }
     }
     Ok(())
 }
 
-/// The bytes of its buffer that `view` covers.
+/// The bytes of its buffer that `view` covers (once [`check_views`] has checked that they lie in
+/// it; before, an end past `u64::MAX` is cut there).
 pub(super) fn view_range(view: &json::buffer::View) -> Range<u64> {
     let start = view.byte_offset.map_or(0, |o| o.0);
     start..start.saturating_add(view.byte_length.0)
@@ -182,6 +195,13 @@ pub(super) fn move_views(root: &mut json::Root, views: &[usize], runs: &[Range<u
     }
 }
 
+/// The folder that a scene's URIs are relative to, and whether they may name files outside it
+/// (`--allow-outside-uris`).
+pub(super) struct UriBase<'a> {
+    pub(super) folder: &'a Path,
+    pub(super) allow_outside: bool,
+}
+
 /// Where a buffer's or an image's bytes are: in memory (the GLB chunk, an embedded `data:` URI),
 /// or in a file beside the scene.
 pub(super) enum Source {
@@ -190,13 +210,14 @@ pub(super) enum Source {
 }
 
 /// What a buffer's or an image's `uri` names: an embedded base64 `data:` URI (decoded), or a
-/// file relative to the scene (percent-decoded, checked to be a regular file), which becomes one
-/// of the run's inputs as `role`.
+/// file relative to the scene (percent-decoded, checked to be a regular file and, unless
+/// `base.allow_outside`, to stay in the scene's folder: [`outside`]), which becomes one of the
+/// run's inputs as `role`.
 pub(super) fn uri_source(
     path: &Path,
     at: &str,
     uri: &str,
-    base: &Path,
+    base: &UriBase,
     inputs: &mut Vec<InputFile>,
     role: String,
 ) -> Result<Source, SceneError> {
@@ -209,7 +230,17 @@ pub(super) fn uri_source(
     }
     let decoded =
         urlencoding::decode(uri).map_err(|e| error(path, at, format!("not a valid URI: {e}")))?;
-    let file = base.join(decoded.as_ref());
+    if let Some(how) = outside(Path::new(decoded.as_ref())).filter(|_| !base.allow_outside) {
+        return Err(error(
+            path,
+            at,
+            format!(
+                "the {role}'s URI \"{uri}\" {how}, outside the scene's folder; \
+                 --allow-outside-uris (or allow_outside_uris = true in the TOML's [gltf]) reads it"
+            ),
+        ));
+    }
+    let file = base.folder.join(decoded.as_ref());
     if let Some(problem) = crate::scene::unreadable_input(&file) {
         return Err(error(
             path,
@@ -219,4 +250,42 @@ pub(super) fn uri_source(
     }
     inputs.push(InputFile::new(&file, role));
     Ok(Source::File(file))
+}
+
+/// How a relative `file` (a decoded URI) leaves the folder it is relative to, if it does: being
+/// absolute, or having more `..` components than the folders before them (a lexical check: a
+/// symbolic link inside the folder is followed wherever it points).
+pub(super) fn outside(file: &Path) -> Option<&'static str> {
+    use std::path::Component;
+    let mut depth = 0usize;
+    for component in file.components() {
+        match component {
+            Component::Prefix(_) | Component::RootDir => return Some("is an absolute path"),
+            Component::ParentDir if depth == 0 => return Some("climbs out with \"..\""),
+            Component::ParentDir => depth -= 1,
+            Component::Normal(_) => depth += 1,
+            Component::CurDir => {}
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uris_leaving_the_folder_are_told_apart_from_those_inside() {
+        let cases = [
+            ("a.bin", None),
+            ("sub/../a.bin", None),
+            ("./sub/./a.bin", None),
+            ("sub/../../a.bin", Some("climbs out with \"..\"")),
+            ("../../../etc/passwd", Some("climbs out with \"..\"")),
+            ("/etc/passwd", Some("is an absolute path")),
+        ];
+        for (uri, expected) in cases {
+            assert_eq!(outside(Path::new(uri)), expected, "{uri}");
+        }
+    }
 }

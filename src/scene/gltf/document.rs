@@ -29,10 +29,12 @@ pub(super) fn parse(
     Ok((root, blob))
 }
 
-/// Checks every index the crate would follow without checking (it panics on some): the
-/// attributes' and indices' accessors, the accessors' buffer views, the views' buffers, the
-/// nodes' meshes, cameras and children, and the scenes' nodes.
+/// Checks the file's version ([`check_version`]) and every index the crate would follow without
+/// checking (it panics on some): the attributes', indices' and morph targets' accessors, the
+/// accessors' (and their sparse parts') buffer views, the views' buffers, the skins' matrices and
+/// joints, the nodes' meshes, skins, cameras and children, and the scenes' nodes.
 pub(super) fn check_indices(path: &Path, root: &json::Root) -> Result<(), SceneError> {
+    check_version(path, &root.asset)?;
     let in_range = |what: &str, index: usize, len: usize, at: String| {
         if index < len {
             Ok(())
@@ -67,6 +69,19 @@ pub(super) fn check_indices(path: &Path, root: &json::Root) -> Result<(), SceneE
                     accessors,
                     format!("{at}.indices"),
                 )?;
+            }
+            for (k, target) in primitive.targets.iter().flatten().enumerate() {
+                let deltas = [
+                    ("POSITION", target.positions),
+                    ("NORMAL", target.normals),
+                    ("TANGENT", target.tangents),
+                ];
+                for (name, index) in deltas {
+                    if let Some(index) = index {
+                        let at = format!("{at}.targets[{k}].{name}");
+                        in_range("accessor", index.value(), accessors, at)?;
+                    }
+                }
             }
             if let Some(material) = &primitive.material {
                 in_range(
@@ -120,6 +135,28 @@ pub(super) fn check_indices(path: &Path, root: &json::Root) -> Result<(), SceneE
                 format!("accessors[{a}].bufferView"),
             )?;
         }
+        if let Some(sparse) = &accessor.sparse {
+            let views = [
+                ("indices", sparse.indices.buffer_view),
+                ("values", sparse.values.buffer_view),
+            ];
+            for (part, view) in views {
+                let at = format!("accessors[{a}].sparse.{part}.bufferView");
+                in_range("buffer view", view.value(), root.buffer_views.len(), at)?;
+            }
+        }
+    }
+    for (s, skin) in root.skins.iter().enumerate() {
+        let at = |key: &str| format!("skins[{s}].{key}");
+        if let Some(matrices) = &skin.inverse_bind_matrices {
+            in_range("accessor", matrices.value(), accessors, at("inverseBindMatrices"))?;
+        }
+        for (j, joint) in skin.joints.iter().enumerate() {
+            in_range("node", joint.value(), root.nodes.len(), at(&format!("joints[{j}]")))?;
+        }
+        if let Some(skeleton) = &skin.skeleton {
+            in_range("node", skeleton.value(), root.nodes.len(), at("skeleton"))?;
+        }
     }
     for (v, view) in root.buffer_views.iter().enumerate() {
         in_range(
@@ -133,6 +170,9 @@ pub(super) fn check_indices(path: &Path, root: &json::Root) -> Result<(), SceneE
         let at = |key: &str| format!("nodes[{n}].{key}");
         if let Some(mesh) = &node.mesh {
             in_range("mesh", mesh.value(), root.meshes.len(), at("mesh"))?;
+        }
+        if let Some(skin) = &node.skin {
+            in_range("skin", skin.value(), root.skins.len(), at("skin"))?;
         }
         if let Some(camera) = &node.camera {
             in_range("camera", camera.value(), root.cameras.len(), at("camera"))?;
@@ -199,8 +239,35 @@ pub(super) fn check_indices(path: &Path, root: &json::Root) -> Result<(), SceneE
     Ok(())
 }
 
+/// Checks that `asset.version` is 2.x and `asset.minVersion`, if given, at most 2.0: a file of
+/// another major version, or needing a later minor one, is not a glTF 2.0 file quatrace reads.
+fn check_version(path: &Path, asset: &json::Asset) -> Result<(), SceneError> {
+    let parsed = |text: &str| {
+        let (major, minor) = text.split_once('.')?;
+        Some((major.parse::<u32>().ok()?, minor.parse::<u32>().ok()?))
+    };
+    match parsed(&asset.version) {
+        Some((2, _)) => {}
+        _ => {
+            return Err(error(
+                path,
+                "asset.version",
+                format!("is \"{}\"; quatrace reads glTF 2.x files", asset.version),
+            ))
+        }
+    }
+    match asset.min_version.as_deref().map(|v| (v, parsed(v))) {
+        Some((_, Some((2, 0)))) | None => Ok(()),
+        Some((text, _)) => Err(error(
+            path,
+            "asset.minVersion",
+            format!("is \"{text}\"; quatrace reads glTF 2.0"),
+        )),
+    }
+}
+
 /// Extensions read.
-pub(super) const SUPPORTED_EXTENSIONS: [&str; 1] = ["KHR_lights_punctual"];
+pub(super) const SUPPORTED_EXTENSIONS: [&str; 2] = ["KHR_lights_punctual", "KHR_mesh_quantization"];
 
 /// A warning for each optional extension the file uses that quatrace does not read.
 pub(super) fn unknown_extensions(root: &json::Root) -> Vec<String> {

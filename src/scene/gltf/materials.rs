@@ -1,6 +1,6 @@
 //! glTF materials and textures: base colours, their textures and samplers, emission and mirrors.
 
-use super::buffers::{uri_source, view_range, Source};
+use super::buffers::{uri_source, view_range, Source, UriBase};
 use super::error;
 use crate::scene::material::{Texture, Wrap};
 use crate::scene::{InputFile, LoadBudget, Material, SceneError};
@@ -25,7 +25,7 @@ pub(super) fn base_color_textures(
     path: &Path,
     root: &json::Root,
     buffers: &[Vec<u8>],
-    base: &Path,
+    base: &UriBase,
     inputs: &mut Vec<InputFile>,
     budget: &mut LoadBudget,
 ) -> Result<Vec<Option<BaseColorTexture>>, SceneError> {
@@ -62,7 +62,7 @@ pub(super) fn decode_image(
     root: &json::Root,
     i: usize,
     buffers: &[Vec<u8>],
-    base: &Path,
+    base: &UriBase,
     inputs: &mut Vec<InputFile>,
     budget: &mut LoadBudget,
 ) -> Result<Texture, SceneError> {

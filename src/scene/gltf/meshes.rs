@@ -1,5 +1,6 @@
 //! glTF meshes: primitives triangulated, their attributes read, and what they take reserved.
 
+use super::accessors::read_floats;
 use super::error;
 use super::materials::{base_color, BaseColorTexture};
 use crate::scene::budget::mesh_bytes;
@@ -47,10 +48,9 @@ pub(super) fn mesh(
             continue;
         }
         let reader = primitive.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
-        let positions: Vec<[f32; 3]> = reader
-            .read_positions()
-            .ok_or_else(|| error(path, format!("{at}.attributes.POSITION"), "is missing"))?
-            .collect();
+        let positions: Vec<[f32; 3]> = (primitive.get(&gltf::Semantic::Positions))
+            .map(|a| read_floats(&a, buffers))
+            .ok_or_else(|| error(path, format!("{at}.attributes.POSITION"), "is missing"))?;
         if let Some(p) = positions.iter().find(|p| {
             p.iter()
                 .any(|c| !c.is_finite() || f64::from(c.abs()) > MAX_COORDINATE)
@@ -74,9 +74,10 @@ pub(super) fn mesh(
             ));
         }
         let corners = triangulate(primitive.mode(), &indices);
-        let normals: Option<Vec<[f32; 3]>> = reader.read_normals().map(Iterator::collect);
+        let normals: Option<Vec<[f32; 3]>> =
+            (primitive.get(&gltf::Semantic::Normals)).map(|a| read_floats(&a, buffers));
         let texture = (primitive.material().index()).and_then(|m| textures[m].as_ref());
-        let uvs = primitive_uvs(path, &at, &reader, texture, warnings)?;
+        let uvs = primitive_uvs(path, &at, &primitive, buffers, texture, warnings)?;
         let color = base_color(&primitive.material());
         // glTF's default material (used where none is named) comes after the file's.
         let material_index = primitive.material().index().unwrap_or(materials.len()) as u32;
@@ -155,10 +156,8 @@ pub(super) fn reserve_primitives(
     budget.reserve(path, &at, "its copy of the file's materials", copy)?;
     let (mut vertices, mut triangles, mut reading) = (0, 0, 0);
     for primitive in source.primitives().filter(|p| is_surface(p.mode())) {
-        // An accessor without a buffer view has no data to read (checked: the rest lie in theirs).
-        let count = |accessor: Option<gltf::Accessor>| {
-            (accessor.filter(|a| a.view().is_some())).map(|a| a.count() as u64)
-        };
+        // An accessor without a buffer view is read as its count of zeros (or its sparse values).
+        let count = |accessor: Option<gltf::Accessor>| accessor.map(|a| a.count() as u64);
         let corners = count(primitive.get(&gltf::Semantic::Positions)).unwrap_or(0);
         let indices = count(primitive.indices()).unwrap_or(corners);
         let pieces = triangle_count(primitive.mode(), indices);
@@ -183,15 +182,16 @@ pub(super) fn reserve_primitives(
 /// image, OBJ's and quatrace's up): the set its material's base colour texture reads, else
 /// `TEXCOORD_0` if it has one. A textured primitive without its set is warned about (and sampled
 /// at the texture's corner).
-pub(super) fn primitive_uvs<'a, F: Clone + Fn(gltf::Buffer<'a>) -> Option<&'a [u8]>>(
+pub(super) fn primitive_uvs(
     path: &Path,
     at: &str,
-    reader: &gltf::mesh::Reader<'a, 'a, F>,
+    primitive: &gltf::Primitive,
+    buffers: &[Vec<u8>],
     texture: Option<&BaseColorTexture>,
     warnings: &mut Vec<String>,
 ) -> Result<Option<Vec<Vec2>>, SceneError> {
     let set = texture.map_or(0, |t| t.uv_set);
-    let Some(uvs) = reader.read_tex_coords(set) else {
+    let Some(uvs) = primitive.get(&gltf::Semantic::TexCoords(set)) else {
         if texture.is_some() {
             warnings.push(format!(
                 "{}: {at}: its material's base colour texture reads TEXCOORD_{set}, which the \
@@ -201,7 +201,9 @@ pub(super) fn primitive_uvs<'a, F: Clone + Fn(gltf::Buffer<'a>) -> Option<&'a [u
         }
         return Ok(None);
     };
-    let uvs: Vec<Vec2> = uvs.into_f32().map(|[u, v]| Vec2::new(u, 1.0 - v)).collect();
+    let uvs: Vec<Vec2> = (read_floats(&uvs, buffers).into_iter())
+        .map(|[u, v]| Vec2::new(u, 1.0 - v))
+        .collect();
     if let Some(bad) = uvs.iter().find(|uv| !uv.is_finite()) {
         return Err(error(
             path,

@@ -13,7 +13,7 @@ mod nodes;
 
 use accessors::check_accessors;
 use animation::{channels, Animator};
-use buffers::buffers;
+use buffers::{buffers, UriBase};
 use cameras::choose_camera;
 use document::{check_indices, parse, unknown_extensions};
 use materials::{base_color_textures, material};
@@ -41,6 +41,9 @@ pub struct GltfOptions {
     pub camera: CameraChoice,
     /// `--fps`: frame `F` is the animation at `F / fps` seconds ([`DEFAULT_FPS`] if not given).
     pub fps: Option<f64>,
+    /// `--allow-outside-uris`: buffers and images may be files outside the scene's folder
+    /// (absolute URIs, or climbing out with `..`), which are refused otherwise.
+    pub allow_outside_uris: bool,
 }
 
 /// Frames per second of a glTF animation when neither the flags nor the TOML give them.
@@ -60,6 +63,7 @@ impl GltfOptions {
                 named => named.clone(),
             },
             fps: flags.fps.or(self.fps),
+            allow_outside_uris: flags.allow_outside_uris || self.allow_outside_uris,
         }
     }
 }
@@ -99,15 +103,18 @@ pub fn load(
     let mut root = gltf::Document::from_json(root)
         .map_err(|e| error(path, "file", format!("not a valid glTF 2.0 document: {e}")))?
         .into_json();
-    let base = path.parent().unwrap_or(Path::new("."));
+    let base = UriBase {
+        folder: path.parent().unwrap_or(Path::new(".")),
+        allow_outside: options.allow_outside_uris,
+    };
     let mut inputs = vec![InputFile::new(path, "the scene (glTF)")];
-    let buffers = buffers(path, &mut root, base, blob, &mut inputs, budget)?;
+    let buffers = buffers(path, &mut root, &base, blob, &mut inputs, budget)?;
     // Validated above: only the buffer views' offsets have moved, to where their bytes now are.
     let document = gltf::Document::from_json_without_validation(root);
     let root = document.as_json();
-    check_accessors(path, root)?;
+    check_accessors(path, root, &buffers.bytes)?;
     let mut warnings = Vec::new();
-    let textures = base_color_textures(path, root, &buffers.bytes, base, &mut inputs, budget)?;
+    let textures = base_color_textures(path, root, &buffers.bytes, &base, &mut inputs, budget)?;
     let materials: Vec<Material> = (document.materials())
         .zip(&textures)
         .map(|(m, texture)| material(&m, texture))
@@ -155,6 +162,13 @@ pub fn load(
         ..
     } = walk;
     warnings.extend(walk_warnings);
+    if let Some(found) = nothing_to_draw(root, &meshes, &instances) {
+        return Err(error(
+            path,
+            "scenes",
+            format!("the default scene places no triangle to draw: {found}"),
+        ));
+    }
     let animator = Animator {
         file: path,
         nodes: document.nodes().collect(),
@@ -216,6 +230,40 @@ pub fn load(
     }
     budget.release(buffers.read + channel_bytes);
     Ok(scene)
+}
+
+/// What a scene whose `instances` of `meshes` place no triangle holds instead (`None` if they
+/// place one): no mesh, no node placing one, or primitives that are not surfaces or are empty.
+fn nothing_to_draw(
+    root: &gltf::json::Root,
+    meshes: &[Mesh],
+    instances: &[super::Instance],
+) -> Option<String> {
+    if instances.iter().any(|i| !meshes[i.mesh].triangles.is_empty()) {
+        return None;
+    }
+    let primitives: Vec<_> = root.meshes.iter().flat_map(|m| &m.primitives).collect();
+    if primitives.is_empty() {
+        let meshes = root.meshes.len();
+        return Some(format!("the file has {meshes} meshes and no primitives"));
+    }
+    if instances.is_empty() {
+        return Some("none of its nodes places a mesh".into());
+    }
+    let mut modes: Vec<String> = (primitives.iter())
+        .map(|p| match p.mode {
+            gltf::json::validation::Checked::Valid(mode) => format!("{mode:?}"),
+            gltf::json::validation::Checked::Invalid => "of an unknown mode".into(),
+        })
+        .collect();
+    modes.sort();
+    modes.dedup();
+    Some(format!(
+        "its {} primitives are {} (points and lines are not surfaces; a surface of fewer than \
+         three indices has no triangle)",
+        primitives.len(),
+        modes.join(", ")
+    ))
 }
 
 /// A glTF file as one mesh named `name` (a TOML `[[mesh]] path = "model.glb"`): every mesh its

@@ -214,7 +214,13 @@ fn gltf_shot(
         Some(GltfCamera::Index(i)) => CameraChoice::Named(i.to_string()),
         Some(GltfCamera::Name(name)) => CameraChoice::Named(name),
     };
-    let options = GltfOptions { camera, fps }.overridden_by(flags);
+    let allow_outside_uris = spec.allow_outside_uris.unwrap_or(false);
+    let options = GltfOptions {
+        camera,
+        fps,
+        allow_outside_uris,
+    }
+    .overridden_by(flags);
     let path = base.join(&spec.path);
     if let Some(problem) = super::unreadable_input(&path) {
         return Err(cx.error(

@@ -49,6 +49,8 @@ pub(super) struct GltfSpec {
     pub(super) path: String,
     pub(super) camera: Option<GltfCamera>,
     pub(super) fps: Option<Number>,
+    /// As `--allow-outside-uris`.
+    pub(super) allow_outside_uris: Option<bool>,
 }
 
 /// `[gltf] camera`: a camera or node name, or an index into `cameras[]` (as `--camera`).
