@@ -56,11 +56,19 @@ const INTEGERS: &[C] = &[C::I8, C::U8, C::I16, C::U16];
 const SIGNED: &[C] = &[C::I8, C::I16];
 const FLOAT: &[C] = &[C::F32];
 /// `POSITION`: floats, or (KHR_mesh_quantization) bytes or shorts, normalised or not.
-const POSITIONS: Allowed = Allowed::new(&[T::Vec3], &[C::F32, C::I8, C::U8, C::I16, C::U16], INTEGERS);
+const POSITIONS: Allowed = Allowed::new(
+    &[T::Vec3],
+    &[C::F32, C::I8, C::U8, C::I16, C::U16],
+    INTEGERS,
+);
 /// `NORMAL` (and a morph target's `NORMAL`): floats, or normalised signed bytes or shorts.
 const NORMALS: Allowed = Allowed::new(&[T::Vec3], FLOAT, SIGNED);
 /// `TEXCOORD_n`: floats, or bytes or shorts, normalised or not.
-const TEX_COORDS: Allowed = Allowed::new(&[T::Vec2], &[C::F32, C::I8, C::U8, C::I16, C::U16], INTEGERS);
+const TEX_COORDS: Allowed = Allowed::new(
+    &[T::Vec2],
+    &[C::F32, C::I8, C::U8, C::I16, C::U16],
+    INTEGERS,
+);
 /// A morph target's `POSITION` delta: floats, or signed bytes or shorts, normalised or not.
 const POSITION_DELTAS: Allowed = Allowed::new(&[T::Vec3], &[C::F32, C::I8, C::I16], SIGNED);
 /// `JOINTS_n`: unsigned bytes or shorts.
@@ -119,7 +127,12 @@ fn attribute_types(semantic: &json::mesh::Semantic) -> Option<&'static Allowed> 
 pub(super) fn check_accessor_types(path: &Path, root: &json::Root) -> Result<(), SceneError> {
     for (m, mesh) in root.meshes.iter().enumerate() {
         for (p, primitive) in mesh.primitives.iter().enumerate() {
-            check_primitive(path, root, &format!("meshes[{m}].primitives[{p}]"), primitive)?;
+            check_primitive(
+                path,
+                root,
+                &format!("meshes[{m}].primitives[{p}]"),
+                primitive,
+            )?;
         }
     }
     for (s, skin) in root.skins.iter().enumerate() {
@@ -138,7 +151,13 @@ pub(super) fn check_accessor_types(path: &Path, root: &json::Root) -> Result<(),
     }
     for (a, animation) in root.animations.iter().enumerate() {
         for (c, channel) in animation.channels.iter().enumerate() {
-            check_channel(path, root, &format!("animations[{a}].channels[{c}]"), animation, channel)?;
+            check_channel(
+                path,
+                root,
+                &format!("animations[{a}].channels[{c}]"),
+                animation,
+                channel,
+            )?;
         }
     }
     Ok(())
@@ -178,7 +197,13 @@ fn check_primitive(
         same_count(index.value(), &at)?;
     }
     if let Some(indices) = &primitive.indices {
-        check_type(path, root, indices.value(), &format!("{at}.indices"), &INDICES)?;
+        check_type(
+            path,
+            root,
+            indices.value(),
+            &format!("{at}.indices"),
+            &INDICES,
+        )?;
     }
     for (k, target) in primitive.targets.iter().flatten().enumerate() {
         let deltas = [
@@ -270,7 +295,11 @@ pub(super) fn check_accessors(
         };
         let count = accessor.count.0;
         if count == 0 {
-            return Err(error(path, format!("{at}.count"), "is 0; an accessor has at least one element"));
+            return Err(error(
+                path,
+                format!("{at}.count"),
+                "is 0; an accessor has at least one element",
+            ));
         }
         let element = (kind.multiplicity() * component.0.size()) as u64;
         if let Some(view) = accessor.buffer_view {
@@ -278,7 +307,15 @@ pub(super) fn check_accessors(
             check_elements(path, root, &at, view.value(), offset, count, element)?;
         }
         if let Some(sparse) = &accessor.sparse {
-            check_sparse(path, root, buffers, &format!("{at}.sparse"), sparse, count, element)?;
+            check_sparse(
+                path,
+                root,
+                buffers,
+                &format!("{at}.sparse"),
+                sparse,
+                count,
+                element,
+            )?;
         }
     }
     Ok(())
@@ -351,14 +388,40 @@ fn check_sparse(
         ));
     }
     let Valid(index_type) = &sparse.indices.component_type else {
-        return Err(error(path, format!("{at}.indices.componentType"), "not an index type"));
+        return Err(error(
+            path,
+            format!("{at}.indices.componentType"),
+            "not an index type",
+        ));
     };
     let index_size = index_type.0.size() as u64;
-    let indices = (sparse.indices.buffer_view.value(), sparse.indices.byte_offset.0);
-    let values = (sparse.values.buffer_view.value(), sparse.values.byte_offset.0);
+    let indices = (
+        sparse.indices.buffer_view.value(),
+        sparse.indices.byte_offset.0,
+    );
+    let values = (
+        sparse.values.buffer_view.value(),
+        sparse.values.byte_offset.0,
+    );
     let indices_at = format!("{at}.indices");
-    check_elements(path, root, &indices_at, indices.0, indices.1, substituted, index_size)?;
-    check_elements(path, root, &format!("{at}.values"), values.0, values.1, substituted, element)?;
+    check_elements(
+        path,
+        root,
+        &indices_at,
+        indices.0,
+        indices.1,
+        substituted,
+        index_size,
+    )?;
+    check_elements(
+        path,
+        root,
+        &format!("{at}.values"),
+        values.0,
+        values.1,
+        substituted,
+        element,
+    )?;
     let view = &root.buffer_views[indices.0];
     let start = view.byte_offset.map_or(0, |o| o.0) + indices.1;
     let stride = element_stride(root, indices.0, index_size);

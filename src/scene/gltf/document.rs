@@ -149,10 +149,20 @@ pub(super) fn check_indices(path: &Path, root: &json::Root) -> Result<(), SceneE
     for (s, skin) in root.skins.iter().enumerate() {
         let at = |key: &str| format!("skins[{s}].{key}");
         if let Some(matrices) = &skin.inverse_bind_matrices {
-            in_range("accessor", matrices.value(), accessors, at("inverseBindMatrices"))?;
+            in_range(
+                "accessor",
+                matrices.value(),
+                accessors,
+                at("inverseBindMatrices"),
+            )?;
         }
         for (j, joint) in skin.joints.iter().enumerate() {
-            in_range("node", joint.value(), root.nodes.len(), at(&format!("joints[{j}]")))?;
+            in_range(
+                "node",
+                joint.value(),
+                root.nodes.len(),
+                at(&format!("joints[{j}]")),
+            )?;
         }
         if let Some(skeleton) = &skin.skeleton {
             in_range("node", skeleton.value(), root.nodes.len(), at("skeleton"))?;

@@ -239,7 +239,10 @@ fn nothing_to_draw(
     meshes: &[Mesh],
     instances: &[super::Instance],
 ) -> Option<String> {
-    if instances.iter().any(|i| !meshes[i.mesh].triangles.is_empty()) {
+    if instances
+        .iter()
+        .any(|i| !meshes[i.mesh].triangles.is_empty())
+    {
         return None;
     }
     let primitives: Vec<_> = root.meshes.iter().flat_map(|m| &m.primitives).collect();

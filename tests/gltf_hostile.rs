@@ -1,0 +1,452 @@
+//! Hostile glTF files, hand-made: each is refused with an error naming the file and its glTF path
+//! (exit code 1, no panic, no image), or, where it is a valid file quatrace once refused (sparse
+//! accessors, a URI inside the folder), renders as its dense equivalent does. The files are kept
+//! as seeds of the fuzz corpus (`fuzz/corpus/gltf_scene/`, written by
+//! `the_hostile_files_are_seeds_of_the_fuzz_corpus`).
+
+mod common;
+use common::*;
+use serde_json::{json, Value};
+use std::fs;
+use std::path::Path;
+
+/// The triangle's corners, little-endian `f32`s: (0, 0, −2), (1, 0, −2), (0, 1, −2).
+const CORNERS: [f32; 9] = [0.0, 0.0, -2.0, 1.0, 0.0, -2.0, 0.0, 1.0, -2.0];
+
+fn le_bytes(floats: &[f32]) -> Vec<u8> {
+    floats.iter().flat_map(|f| f.to_le_bytes()).collect()
+}
+
+fn data_uri(bytes: &[u8]) -> String {
+    format!(
+        "data:application/octet-stream;base64,{}",
+        base64::encode(bytes)
+    )
+}
+
+/// One triangle (accessor 0, buffer view 0 of buffer 0, embedded) seen by a camera in front of it,
+/// changed by `patch`.
+fn triangle(patch: impl FnOnce(&mut Value)) -> Value {
+    let mut doc = json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1]}],
+        "nodes": [{"mesh": 0}, {"camera": 0, "translation": [0.3, 0.3, 1.0]}],
+        "cameras": [{"type": "perspective", "perspective": {"yfov": 0.8, "znear": 0.01}}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                       "min": [0.0, 0.0, -2.0], "max": [1.0, 1.0, -2.0]}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}],
+        "buffers": [{"byteLength": 36, "uri": data_uri(&le_bytes(&CORNERS))}]
+    });
+    patch(&mut doc);
+    doc
+}
+
+/// Appends `accessor` to the document's accessors, returning its index.
+fn push(doc: &mut Value, key: &str, item: Value) -> usize {
+    let items = doc[key].as_array_mut().unwrap();
+    items.push(item);
+    items.len() - 1
+}
+
+/// The triangle given an attribute `semantic` read from its positions' view, as an accessor of
+/// `type_`, `component` and `count`.
+fn with_attribute(semantic: &str, type_: &str, component: u32, count: u32) -> Value {
+    triangle(|d| {
+        let a = push(
+            d,
+            "accessors",
+            json!({"bufferView": 0, "componentType": component, "count": count, "type": type_}),
+        );
+        d["meshes"][0]["primitives"][0]["attributes"][semantic] = a.into();
+    })
+}
+
+/// The hostile documents: a name, the document, and what the error must say (its glTF path).
+fn hostile_documents() -> Vec<(&'static str, Value, &'static str)> {
+    let sparse = |count: usize, indices: &[u8]| {
+        sparse_triangle(Some(&CORNERS), indices, 5121, count, &CORNERS[..3 * count])
+    };
+    let outside = |uri: &str| {
+        let uri = uri.to_string();
+        triangle(move |d| d["buffers"][0]["uri"] = uri.into())
+    };
+    vec![
+        (
+            "short TEXCOORD_0",
+            with_attribute("TEXCOORD_0", "VEC2", 5126, 2),
+            "meshes[0].primitives[0].attributes.TEXCOORD_0: accessor 1 has 2 elements, but \
+             POSITION has 3",
+        ),
+        (
+            "a count wrapping the byte arithmetic",
+            triangle(|d| d["accessors"][0]["count"] = (1u64 << 62 | 4).into()),
+            "accessors[0]: its 4611686018427387908 elements of 12 bytes",
+        ),
+        (
+            "a stride shorter than an element",
+            triangle(|d| d["bufferViews"][0]["byteStride"] = 4.into()),
+            "bufferViews[0].byteStride: is 4, less than the 12 bytes",
+        ),
+        (
+            "an image view wrapping its buffer's end",
+            triangle(|d| {
+                push(
+                    d,
+                    "bufferViews",
+                    json!({"buffer": 0, "byteOffset": u64::MAX, "byteLength": 1}),
+                );
+                d["images"] = json!([{"bufferView": 1, "mimeType": "image/png"}]);
+                d["textures"] = json!([{"source": 0}]);
+                d["materials"] = json!([{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]);
+                d["meshes"][0]["primitives"][0]["material"] = 0.into();
+            }),
+            "bufferViews[1]: its 1 bytes from byte 18446744073709551615 run past the end",
+        ),
+        (
+            "sparse indices not increasing",
+            sparse(3, &[0, 2, 1]),
+            "accessors[0].sparse.indices: index 2 is 1; sparse indices must be strictly increasing",
+        ),
+        (
+            "a sparse index past the count",
+            sparse(2, &[0, 3]),
+            "accessors[0].sparse.indices: index 1 is 3",
+        ),
+        (
+            "more substitutions than elements",
+            sparse_triangle(None, &[0, 1, 2, 3], 5121, 4, &[0.0; 12]),
+            "accessors[0].sparse.count: is 4; it must be from 1 to the accessor's count, 3",
+        ),
+        (
+            "sparse values past their view",
+            sparse(3, &[0, 1, 2]).pipe(|d| d["bufferViews"][2]["byteLength"] = 24.into()),
+            "accessors[0].sparse.values: its 3 elements of 12 bytes from byte 0 do not fit",
+        ),
+        (
+            "JOINTS_0 of floats",
+            with_attribute("JOINTS_0", "VEC4", 5126, 3),
+            "attributes.JOINTS_0: accessor 1 must be [Vec4] of U8, U16",
+        ),
+        (
+            "WEIGHTS_0 of plain bytes",
+            with_attribute("WEIGHTS_0", "VEC4", 5121, 3),
+            "attributes.WEIGHTS_0: accessor 1 must be [Vec4] of F32 or normalized U8, U16",
+        ),
+        (
+            "NORMAL of plain shorts",
+            with_attribute("NORMAL", "VEC3", 5122, 3),
+            "attributes.NORMAL: accessor 1 must be [Vec3] of F32 or normalized I8, I16",
+        ),
+        (
+            "a morph target of VEC2",
+            triangle(|d| {
+                let a = push(
+                    d,
+                    "accessors",
+                    json!({"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC2"}),
+                );
+                d["meshes"][0]["primitives"][0]["targets"] = json!([{"POSITION": a}]);
+            }),
+            "meshes[0].primitives[0].targets[0].POSITION: accessor 1 must be [Vec3]",
+        ),
+        (
+            "a morph target of fewer elements",
+            triangle(|d| {
+                let a = push(
+                    d,
+                    "accessors",
+                    json!({"bufferView": 0, "componentType": 5126, "count": 2, "type": "VEC3"}),
+                );
+                d["meshes"][0]["primitives"][0]["targets"] = json!([{"NORMAL": a}]);
+            }),
+            "targets[0].NORMAL: accessor 1 has 2 elements, but POSITION has 3",
+        ),
+        (
+            "fewer inverse bind matrices than joints",
+            triangle(|d| {
+                let a = push(
+                    d,
+                    "accessors",
+                    json!({"bufferView": 0, "componentType": 5126, "count": 0, "type": "MAT4"}),
+                );
+                d["skins"] = json!([{"joints": [0, 1], "inverseBindMatrices": a}]);
+            }),
+            "skins[0].inverseBindMatrices: has 0 matrices for 2 joints",
+        ),
+        (
+            "a joint that is no node",
+            triangle(|d| d["skins"] = json!([{"joints": [0, 7]}])),
+            "skins[0].joints[1]: node 7 does not exist (the file has 2)",
+        ),
+        (
+            "weights for a mesh without morph targets",
+            triangle(|d| {
+                d["accessors"].as_array_mut().unwrap().push(
+                    json!({"bufferView": 0, "componentType": 5126, "count": 9, "type": "SCALAR"}),
+                );
+                d["animations"] = json!([{
+                    "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}],
+                    "samplers": [{"input": 1, "output": 1}]}]);
+            }),
+            "animations[0].channels[0].target.node: animates the morph target weights of node 0",
+        ),
+        (
+            "weights not one per target and key",
+            triangle(|d| {
+                let times = push(
+                    d,
+                    "accessors",
+                    json!({"bufferView": 0, "componentType": 5126, "count": 4, "type": "SCALAR",
+                           "min": [0.0], "max": [1.0]}),
+                );
+                let weights = push(
+                    d,
+                    "accessors",
+                    json!({"bufferView": 0, "componentType": 5126, "count": 7, "type": "SCALAR"}),
+                );
+                d["meshes"][0]["primitives"][0]["targets"] = json!([{"POSITION": 0}, {"POSITION": 0}]);
+                d["animations"] = json!([{
+                    "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}],
+                    "samplers": [{"input": times, "output": weights}]}]);
+            }),
+            "animations[0].channels[0].sampler.output: has 7 weights; 4 keys of 2 morph targets take 8",
+        ),
+        (
+            "glTF 1.0",
+            triangle(|d| d["asset"]["version"] = "1.0".into()),
+            "asset.version: is \"1.0\"; quatrace reads glTF 2.x files",
+        ),
+        (
+            "a later minimum version",
+            triangle(|d| d["asset"]["minVersion"] = "2.1".into()),
+            "asset.minVersion: is \"2.1\"",
+        ),
+        (
+            "points only",
+            triangle(|d| {
+                let points = json!({"attributes": {"POSITION": 0}, "mode": 0});
+                d["meshes"][0]["primitives"] = json!([points, points]);
+            }),
+            "scenes: the default scene places no triangle to draw: its 2 primitives are Points",
+        ),
+        (
+            "a mesh without primitives",
+            triangle(|d| d["meshes"][0]["primitives"] = json!([])),
+            "the file has 1 meshes and no primitives",
+        ),
+        (
+            "no indices",
+            triangle(|d| {
+                let a = push(
+                    d,
+                    "accessors",
+                    json!({"bufferView": 0, "componentType": 5125, "count": 0, "type": "SCALAR"}),
+                );
+                d["meshes"][0]["primitives"][0]["indices"] = a.into();
+            }),
+            "accessors[1].count: is 0",
+        ),
+        (
+            "two indices",
+            triangle(|d| {
+                let a = push(
+                    d,
+                    "accessors",
+                    json!({"bufferView": 0, "componentType": 5121, "count": 2, "type": "SCALAR"}),
+                );
+                d["meshes"][0]["primitives"][0]["indices"] = a.into();
+            }),
+            "its 1 primitives are Triangles",
+        ),
+        (
+            "a URI climbing out",
+            outside("../../../etc/passwd"),
+            "buffers[0].uri: the buffer 0 of the glTF's URI \"../../../etc/passwd\" climbs out",
+        ),
+        (
+            "a percent-encoded URI climbing out",
+            outside("sub/%2E%2E/%2e%2e/etc/passwd"),
+            "buffers[0].uri: the buffer 0 of the glTF's URI \"sub/%2E%2E/%2e%2e/etc/passwd\" climbs out",
+        ),
+        (
+            "an absolute URI",
+            outside("/etc/passwd"),
+            "buffers[0].uri: the buffer 0 of the glTF's URI \"/etc/passwd\" is an absolute path",
+        ),
+        (
+            "an image URI climbing out",
+            triangle(|d| {
+                d["images"] = json!([{"uri": "../texture.png"}]);
+                d["textures"] = json!([{"source": 0}]);
+                d["materials"] = json!([{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]);
+                d["meshes"][0]["primitives"][0]["material"] = 0.into();
+            }),
+            "images[0].uri: the image 0 of the glTF's URI \"../texture.png\" climbs out",
+        ),
+    ]
+}
+
+/// `patch` applied to a value, in a chain.
+trait Pipe: Sized {
+    fn pipe(mut self, patch: impl FnOnce(&mut Self)) -> Self {
+        patch(&mut self);
+        self
+    }
+}
+impl Pipe for Value {}
+
+/// Asserts that rendering `scene` in `dir` is refused, naming `file` and saying `says`.
+fn assert_refused(dir: &Path, args: &[&str], file: &str, says: &str) {
+    let _ = fs::remove_file(dir.join("x.exr"));
+    let out = quatrace(dir, &[args, &["-o", "x.exr", "-q"]].concat());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+    assert!(
+        stderr.contains(&format!("{file}: ")) && stderr.contains(says),
+        "{args:?}: '{says}' in {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    assert!(!dir.join("x.exr").exists(), "{args:?}");
+}
+
+#[test]
+fn hostile_documents_are_refused_naming_their_gltf_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for (name, doc, says) in hostile_documents() {
+        fs::write(d.join("bad.gltf"), doc.to_string()).unwrap();
+        assert_refused(d, &["render", "bad.gltf"], "bad.gltf", says);
+        // As a TOML scene's mesh, baked: the same error, after the TOML's field.
+        fs::write(
+            d.join("bad.toml"),
+            "[[mesh]]\nname = \"m\"\npath = \"bad.gltf\"\n[[instance]]\nmesh = \"m\"\n",
+        )
+        .unwrap();
+        assert_refused(d, &["raster", "bad.toml"], "bad.gltf", says);
+        let _ = name;
+    }
+}
+
+/// The red channel of `scene` rendered (32 × 24) in `dir`, with `extra` arguments.
+fn red(dir: &Path, scene: &str, extra: &[&str]) -> Vec<f32> {
+    let args = [
+        "render", scene, "-o", "r.exr", "-q", "--width", "32", "--height", "24",
+    ];
+    quatrace_ok(dir, &[&args[..], extra].concat());
+    read_exr(&dir.join("r.exr")).channel("R").to_vec()
+}
+
+/// The triangle with accessor 0 sparse: its base `base` (none: no buffer view, zeros), `count`
+/// substitutions at the little-endian `indices` bytes (of component type `index_type`) by
+/// `values`.
+fn sparse_triangle(
+    base: Option<&[f32]>,
+    indices: &[u8],
+    index_type: u32,
+    count: usize,
+    values: &[f32],
+) -> Value {
+    triangle(|d| {
+        let mut bytes = le_bytes(base.unwrap_or(&CORNERS));
+        let (indices_at, values_at) =
+            (bytes.len(), bytes.len() + indices.len().next_multiple_of(4));
+        bytes.extend(indices);
+        bytes.resize(values_at, 0);
+        bytes.extend(le_bytes(values));
+        d["buffers"][0] = json!({"byteLength": bytes.len(), "uri": data_uri(&bytes)});
+        d["bufferViews"] = json!([
+            {"buffer": 0, "byteLength": 36},
+            {"buffer": 0, "byteOffset": indices_at, "byteLength": indices.len()},
+            {"buffer": 0, "byteOffset": values_at, "byteLength": 4 * values.len()}
+        ]);
+        let accessor = &mut d["accessors"][0];
+        accessor["sparse"] = json!({"count": count,
+            "indices": {"bufferView": 1, "componentType": index_type},
+            "values": {"bufferView": 2}});
+        if base.is_none() {
+            accessor.as_object_mut().unwrap().remove("bufferView");
+        }
+    })
+}
+
+/// A sparse accessor is its base (its view's elements, or zeros without one) with its values at
+/// its indices: the triangle's corners substituted into zeros (indices as shorts), or corners 0
+/// and 2 over a base where they are wrong (indices as bytes), render exactly as the dense
+/// triangle does.
+#[test]
+fn sparse_accessors_render_as_their_dense_equivalents() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(d.join("dense.gltf"), triangle(|_| {}).to_string()).unwrap();
+    let dense = red(d, "dense.gltf", &[]);
+    assert!(
+        dense.iter().filter(|&&r| r > 0.0).count() > 20,
+        "the triangle shows"
+    );
+    let wrong = [9.0, 9.0, 9.0, 1.0, 0.0, -2.0, 9.0, -9.0, 9.0];
+    let corners_0_and_2 = [&CORNERS[..3], &CORNERS[6..]].concat();
+    let cases = [
+        (
+            "zeros",
+            sparse_triangle(None, &[0, 0, 1, 0, 2, 0], 5123, 3, &CORNERS),
+        ),
+        (
+            "base",
+            sparse_triangle(Some(&wrong), &[0, 2], 5121, 2, &corners_0_and_2),
+        ),
+    ];
+    for (name, doc) in cases {
+        fs::write(d.join("sparse.gltf"), doc.to_string()).unwrap();
+        assert_eq!(red(d, "sparse.gltf", &[]), dense, "{name}");
+    }
+    // The base alone is another triangle (the test can tell).
+    let base = triangle(|d| d["buffers"][0]["uri"] = data_uri(&le_bytes(&wrong)).into());
+    fs::write(d.join("base.gltf"), base.to_string()).unwrap();
+    assert_ne!(red(d, "base.gltf", &[]), dense);
+}
+
+/// A buffer outside the scene's folder is read with `--allow-outside-uris` (or the TOML's
+/// `[gltf] allow_outside_uris = true`), and the image is the one its copy inside makes.
+#[test]
+fn outside_uris_are_read_when_allowed() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::create_dir(d.join("scene")).unwrap();
+    fs::write(d.join("t.bin"), le_bytes(&CORNERS)).unwrap();
+    let doc = triangle(|d| d["buffers"][0]["uri"] = "../t.bin".into());
+    fs::write(d.join("scene/t.gltf"), doc.to_string()).unwrap();
+    let inside = triangle(|d| d["buffers"][0]["uri"] = "t.bin".into());
+    fs::write(d.join("inside.gltf"), inside.to_string()).unwrap();
+    let expected = red(d, "inside.gltf", &[]);
+    assert_refused(d, &["render", "scene/t.gltf"], "t.gltf", "climbs out");
+    assert_eq!(red(d, "scene/t.gltf", &["--allow-outside-uris"]), expected);
+    let toml = |allow: &str| format!("[gltf]\npath = \"scene/t.gltf\"\n{allow}");
+    fs::write(d.join("t.toml"), toml("")).unwrap();
+    assert_refused(d, &["render", "t.toml"], "t.gltf", "climbs out");
+    fs::write(d.join("t.toml"), toml("allow_outside_uris = true\n")).unwrap();
+    assert_eq!(red(d, "t.toml", &[]), expected);
+}
+
+/// Every hostile document is a seed of the `gltf_scene` fuzz target's corpus; the committed
+/// corpus is these files as the test writes them (run with `QUATRACE_WRITE_CORPUS=1` to refresh).
+#[test]
+fn the_hostile_files_are_seeds_of_the_fuzz_corpus() {
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/gltf_scene");
+    let write = std::env::var_os("QUATRACE_WRITE_CORPUS").is_some();
+    for (name, doc, _) in hostile_documents() {
+        let file = corpus.join(format!("hostile_{}.gltf", name.replace([' ', '-'], "_")));
+        if write {
+            fs::create_dir_all(&corpus).unwrap();
+            fs::write(&file, doc.to_string()).unwrap();
+        }
+        let seed = fs::read_to_string(&file).unwrap_or_default();
+        assert_eq!(
+            seed,
+            doc.to_string(),
+            "{} is not the test's {name}",
+            file.display()
+        );
+    }
+}
