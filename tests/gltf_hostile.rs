@@ -1,8 +1,8 @@
 //! Hostile glTF files, hand-made: each is refused with an error naming the file and its glTF path
 //! (exit code 1, no panic, no image), or, where it is a valid file quatrace once refused (sparse
-//! accessors, a URI inside the folder), renders as its dense equivalent does. The files are kept
-//! as seeds of the fuzz corpus (`fuzz/corpus/gltf_scene/`, written by
-//! `the_hostile_files_are_seeds_of_the_fuzz_corpus`).
+//! accessors, a URI inside the folder), renders as its dense equivalent does. The documents are
+//! committed in `tests/gltf/hostile/` (`the_hostile_documents_are_committed`), seeds of the
+//! `gltf_scene` fuzz target's corpus (docs/robustness.md) and checked by tests/gltf_validator.rs.
 
 mod common;
 use common::*;
@@ -429,24 +429,20 @@ fn outside_uris_are_read_when_allowed() {
     assert_eq!(red(d, "t.toml", &[]), expected);
 }
 
-/// Every hostile document is a seed of the `gltf_scene` fuzz target's corpus; the committed
-/// corpus is these files as the test writes them (run with `QUATRACE_WRITE_CORPUS=1` to refresh).
+/// Every hostile document is committed in `tests/gltf/hostile/` as the test writes it (run with
+/// `QUATRACE_WRITE_HOSTILE=1` to refresh them).
 #[test]
-fn the_hostile_files_are_seeds_of_the_fuzz_corpus() {
-    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/gltf_scene");
-    let write = std::env::var_os("QUATRACE_WRITE_CORPUS").is_some();
+fn the_hostile_documents_are_committed() {
+    let folder = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gltf/hostile");
+    let write = std::env::var_os("QUATRACE_WRITE_HOSTILE").is_some();
     for (name, doc, _) in hostile_documents() {
-        let file = corpus.join(format!("hostile_{}.gltf", name.replace([' ', '-'], "_")));
+        let name = name.replace(|c: char| !c.is_ascii_alphanumeric(), "_");
+        let file = folder.join(format!("{name}.gltf"));
         if write {
-            fs::create_dir_all(&corpus).unwrap();
+            fs::create_dir_all(&folder).unwrap();
             fs::write(&file, doc.to_string()).unwrap();
         }
-        let seed = fs::read_to_string(&file).unwrap_or_default();
-        assert_eq!(
-            seed,
-            doc.to_string(),
-            "{} is not the test's {name}",
-            file.display()
-        );
+        let committed = fs::read_to_string(&file).unwrap_or_default();
+        assert_eq!(committed, doc.to_string(), "{} is not the test's", file.display());
     }
 }

@@ -94,15 +94,19 @@ pub fn load(
     budget: &mut LoadBudget,
 ) -> Result<Scene, SceneError> {
     let (choice, size) = (&options.camera, None::<(u32, u32)>);
-    let (root, blob) = {
+    let (mut root, blob) = {
         let bytes = std::fs::read(path)
             .map_err(|e| error(path, "file", format!("cannot read the glTF file: {e}")))?;
         parse(path, &bytes)?
     };
     check_indices(path, &root)?;
+    // The crate refuses any required extension it does not know itself (KHR_mesh_quantization);
+    // those left are quatrace's own (checked above), so the crate validates without them.
+    let required = std::mem::take(&mut root.extensions_required);
     let mut root = gltf::Document::from_json(root)
         .map_err(|e| error(path, "file", format!("not a valid glTF 2.0 document: {e}")))?
         .into_json();
+    root.extensions_required = required;
     let base = UriBase {
         folder: path.parent().unwrap_or(Path::new(".")),
         allow_outside: options.allow_outside_uris,
