@@ -443,6 +443,112 @@ fn the_hostile_documents_are_committed() {
             fs::write(&file, doc.to_string()).unwrap();
         }
         let committed = fs::read_to_string(&file).unwrap_or_default();
-        assert_eq!(committed, doc.to_string(), "{} is not the test's", file.display());
+        assert_eq!(
+            committed,
+            doc.to_string(),
+            "{} is not the test's",
+            file.display()
+        );
     }
+}
+
+/// A KHR_mesh_quantization file made by gltfpack (`tests/gltf/make_quantized.sh`: positions as
+/// 14-bit unsigned shorts, normals as normalised bytes) renders the depths of its original within
+/// the quantisation's error, derived so:
+///
+/// - gltfpack maps the mesh's bounding box onto integers 0‥2¹⁴−1 on one grid for every axis, of
+///   step `s` (the dequantising node's scale, read from the file: `s = L / (2¹⁴ − 1)` for the
+///   box's longest side `L`), rounding to the nearest, so each vertex moves by at most `s / 2` per
+///   axis (checked here vertex by vertex, plus the f32 rounding of either position,
+///   `2⁻²⁴ |p|`), at most `ε = √3 · s / 2` in all;
+/// - a pixel whose centre ray hits a triangle at parameter `t` (unit direction `w`, geometric
+///   normal `n`), with its neighbours on the same triangle (so the moved triangle, whose edges
+///   move by far less than a pixel, is hit too, at barycentrics `b'`), hits the moved one at `t'`
+///   with `(t' − t)(n·w) = n·Σ b'ᵢ δᵢ`, so `|t' − t| ≤ ε / |n·w|`, and the planar depth
+///   `d = t (w·F)` moves by at most `ε (w·F) / |n·w|` (`w·F = Z / distance`), plus the f32
+///   rounding of the two depths and of the intersections' arithmetic, bounded by `2⁻²⁰ d`.
+///
+/// (docs/scenes.md quotes the bound.)
+#[test]
+fn a_quantized_file_renders_its_originals_depths_within_the_quantization_error() {
+    use glam::DVec3;
+    use quatrace::scene::Scene;
+    let gltf = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gltf");
+    let (original, quantized) = (gltf.join("single.gltf"), gltf.join("single_quantized.glb"));
+    let scenes = [&original, &quantized].map(|p| Scene::load(p).unwrap());
+    let world = |scene: &Scene| -> Vec<DVec3> {
+        let instance = &scene.instances[0];
+        (scene.meshes[instance.mesh].positions.iter())
+            .map(|p| instance.transform.world_from_local_point(p.as_dvec3()))
+            .collect()
+    };
+    let [before, after] = [&scenes[0], &scenes[1]].map(world);
+    let step = scenes[1].instances[0].transform.scale;
+    assert!(
+        step.x == step.y && step.y == step.z && step.x < 2e-4,
+        "{step}"
+    );
+    let step = step.x;
+    // Every vertex has its quantised copy within half a step per axis (and the f32 roundings).
+    for p in &before {
+        let rounding = 2.0 * f64::from(f32::EPSILON) / 2.0 * p.abs().max_element().max(1.0);
+        let nearest = (after.iter())
+            .map(|q| (*q - *p).abs().max_element())
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            nearest <= step / 2.0 + rounding,
+            "{p}: {nearest} > {}",
+            step / 2.0
+        );
+    }
+    let epsilon = 3f64.sqrt() * step / 2.0;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let render = |scene: &Path, out: &str| {
+        let args = ["render", scene.to_str().unwrap(), "-o", out, "-q"];
+        quatrace_ok(
+            d,
+            &[&args[..], &["--channels", "Z,distance,id.primitive"]].concat(),
+        );
+        read_exr(&d.join(out))
+    };
+    let (a, b) = (render(&original, "a.exr"), render(&quantized, "b.exr"));
+    let (width, height) = (a.width, a.height);
+    assert_eq!((width, height), (b.width, b.height));
+    let camera = &scenes[0].camera;
+    let mesh = &scenes[0].meshes[scenes[0].instances[0].mesh];
+    let (ids, za, zb) = (a.id("id.primitive"), a.channel("Z"), b.channel("Z"));
+    let interior = |x: usize, y: usize| {
+        let k = y * width + x;
+        (x > 0 && y > 0 && x + 1 < width && y + 1 < height)
+            && (y - 1..=y + 1).all(|j| {
+                (x - 1..=x + 1)
+                    .all(|i| ids[j * width + i] == ids[k] && zb[j * width + i].is_finite())
+            })
+    };
+    let (mut checked, mut largest_share) = (0, 0.0f64);
+    for y in 0..height {
+        for x in 0..width {
+            let k = y * width + x;
+            if !za[k].is_finite() || !interior(x, y) {
+                continue;
+            }
+            let corners = mesh.triangles[ids[k] as usize].map(|v| before[v as usize]);
+            let n = (corners[1] - corners[0])
+                .cross(corners[2] - corners[0])
+                .normalize();
+            let w = camera.pixel_ray_direction(x as u32, y as u32).normalize();
+            let (depth, forward) = (
+                f64::from(za[k]),
+                f64::from(za[k] / a.channel("distance")[k]),
+            );
+            let bound = epsilon * forward / n.dot(w).abs() + depth / f64::from(1u32 << 20);
+            let error = (f64::from(zb[k]) - depth).abs();
+            assert!(error <= bound, "pixel ({x}, {y}): {error} > {bound}");
+            largest_share = largest_share.max(error / bound);
+            checked += 1;
+        }
+    }
+    assert!(checked > width * height / 10, "{checked} interior pixels");
+    eprintln!("{checked} pixels; the largest error is {largest_share:.3} of its bound");
 }
