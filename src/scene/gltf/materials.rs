@@ -19,8 +19,9 @@ pub(super) struct BaseColorTexture {
 }
 
 /// Each material's base colour texture, if it has one. Each image is decoded once (PNG or JPEG,
-/// sRGB to linear) and shared by the textures that show it; the samplers' filters are not read
-/// (lookups are bilinear).
+/// sRGB to linear), and each pair of it and a sampler's wraps made once (a copy of its texels,
+/// reserved first) and shared by the materials that show it; the samplers'
+/// filters are not read (lookups are bilinear).
 pub(super) fn base_color_textures(
     path: &Path,
     root: &json::Root,
@@ -30,8 +31,9 @@ pub(super) fn base_color_textures(
     budget: &mut LoadBudget,
 ) -> Result<Vec<Option<BaseColorTexture>>, SceneError> {
     let mut images: HashMap<usize, Texture> = HashMap::new();
+    let mut wrapped: HashMap<(usize, [Wrap; 2]), Arc<Texture>> = HashMap::new();
     let mut out = Vec::new();
-    for material in &root.materials {
+    for (m, material) in root.materials.iter().enumerate() {
         let Some(info) = &material.pbr_metallic_roughness.base_color_texture else {
             out.push(None);
             continue;
@@ -47,11 +49,23 @@ pub(super) fn base_color_textures(
             Some(sampler) => sampler_wrap(path, root, sampler.value())?,
             None => [Wrap::Repeat; 2],
         };
+        let texture = match wrapped.entry((image, [u, v])) {
+            std::collections::hash_map::Entry::Occupied(entry) => entry.get().clone(),
+            std::collections::hash_map::Entry::Vacant(entry) => {
+                let decoded = &images[&image];
+                let at = format!("materials[{m}].pbrMetallicRoughness.baseColorTexture");
+                let what = format!("image {image}'s texels with its sampler's wraps");
+                budget.reserve(path, at, &what, decoded.bytes())?;
+                entry.insert(Arc::new(decoded.clone().with_wrap(u, v))).clone()
+            }
+        };
         out.push(Some(BaseColorTexture {
-            texture: Arc::new(images[&image].clone().with_wrap(u, v)),
+            texture,
             uv_set: info.tex_coord,
         }));
     }
+    // The decoded images are dropped; their wrapped copies are kept.
+    budget.release(images.values().map(Texture::bytes).sum());
     Ok(out)
 }
 
