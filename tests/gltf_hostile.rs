@@ -371,40 +371,112 @@ fn sparse_triangle(
     })
 }
 
-/// A sparse accessor is its base (its view's elements, or zeros without one) with its values at
-/// its indices: the triangle's corners substituted into zeros (indices as shorts), or corners 0
-/// and 2 over a base where they are wrong (indices as bytes), render exactly as the dense
-/// triangle does.
-#[test]
-fn sparse_accessors_render_as_their_dense_equivalents() {
-    let dir = tempfile::tempdir().unwrap();
-    let d = dir.path();
-    fs::write(d.join("dense.gltf"), triangle(|_| {}).to_string()).unwrap();
-    let dense = red(d, "dense.gltf", &[]);
-    assert!(
-        dense.iter().filter(|&&r| r > 0.0).count() > 20,
-        "the triangle shows"
-    );
+/// The triangle textured with tests/gltf/texture.png (clamped to its edges), its texture
+/// coordinates `bytes` (little-endian, two `component`s a corner, at `stride`), `normalized` or
+/// not; integer ones declare KHR_mesh_quantization.
+fn textured_triangle(component: u32, normalized: bool, bytes: &[u8], stride: usize) -> Value {
+    triangle(|d| {
+        let png = fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gltf/texture.png"));
+        d["images"] =
+            json!([{"uri": format!("data:image/png;base64,{}", base64::encode(png.unwrap()))}]);
+        d["samplers"] = json!([{"wrapS": 33071, "wrapT": 33071}]);
+        d["textures"] = json!([{"source": 0, "sampler": 0}]);
+        d["materials"] = json!([{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]);
+        let b = push(
+            d,
+            "buffers",
+            json!({"byteLength": bytes.len(), "uri": data_uri(bytes)}),
+        );
+        let view = json!({"buffer": b, "byteLength": bytes.len(), "byteStride": stride});
+        let v = push(d, "bufferViews", view);
+        let accessor = json!({"bufferView": v, "componentType": component, "count": 3,
+                              "type": "VEC2", "normalized": normalized});
+        let a = push(d, "accessors", accessor);
+        let primitive = &mut d["meshes"][0]["primitives"][0];
+        primitive["material"] = 0.into();
+        primitive["attributes"]["TEXCOORD_0"] = a.into();
+        if component != 5126 {
+            d["extensionsUsed"] = json!(["KHR_mesh_quantization"]);
+            d["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
+        }
+    })
+}
+
+/// Valid documents quatrace once refused, each with its plain equivalent: sparse accessors (the
+/// triangle's corners substituted into zeros, indices as shorts; corners 0 and 2 over a base
+/// where they are wrong, indices as bytes) and KHR_mesh_quantization's texture coordinates (each
+/// integer type, normalised or not, against the floats they dequantise to).
+fn equivalent_documents() -> Vec<(String, Value, Value)> {
     let wrong = [9.0, 9.0, 9.0, 1.0, 0.0, -2.0, 9.0, -9.0, 9.0];
     let corners_0_and_2 = [&CORNERS[..3], &CORNERS[6..]].concat();
-    let cases = [
+    let dense = triangle(|_| {});
+    let mut documents = vec![
         (
-            "zeros",
+            "sparse_over_zeros".to_string(),
             sparse_triangle(None, &[0, 0, 1, 0, 2, 0], 5123, 3, &CORNERS),
+            dense.clone(),
         ),
         (
-            "base",
+            "sparse_over_a_base".to_string(),
             sparse_triangle(Some(&wrong), &[0, 2], 5121, 2, &corners_0_and_2),
+            dense,
         ),
     ];
-    for (name, doc) in cases {
-        fs::write(d.join("sparse.gltf"), doc.to_string()).unwrap();
-        assert_eq!(red(d, "sparse.gltf", &[]), dense, "{name}");
+    // Component type, normalised, the bytes of an integer `k`, and the float it dequantises to
+    // (glTF 2.0 §3.11: a third of the range, normalised; plain integers are themselves, and
+    // clamped to the edge, so that a misread shows). Corners (0, 0), (k, 0), (0, k).
+    let encodings: [(u32, bool, &[u8], f32); 6] = [
+        (5121, true, &[85], 85.0 / 255.0),
+        (5123, true, &[0x55, 0x55], 21845.0 / 65535.0),
+        (5120, true, &[42], 42.0 / 127.0),
+        (5122, true, &[0xaa, 0x2a], 10922.0 / 32767.0),
+        (5121, false, &[1], 1.0),
+        (5122, false, &[1, 0], 1.0),
+    ];
+    for (component, normalized, k, float) in encodings {
+        let zero = vec![0; k.len()];
+        // Each corner's two components, padded to 4 bytes (the specification's alignment).
+        let corner = |u: &[u8], v: &[u8]| [u, v, &vec![0; 4 - 2 * k.len()]].concat();
+        let bytes = [corner(&zero, &zero), corner(k, &zero), corner(&zero, k)].concat();
+        let floats = le_bytes(&[0.0, 0.0, float, 0.0, 0.0, float]);
+        let plain = if normalized { "normalized" } else { "plain" };
+        documents.push((
+            format!("texcoords_{component}_{plain}"),
+            textured_triangle(component, normalized, &bytes, 4),
+            textured_triangle(5126, false, &floats, 8),
+        ));
     }
-    // The base alone is another triangle (the test can tell).
+    documents
+}
+
+/// Each of [`equivalent_documents`] renders exactly as its plain equivalent does (and each of
+/// those shows something, so the test can tell).
+#[test]
+fn sparse_and_quantized_documents_render_as_their_plain_equivalents() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for (name, doc, plain) in equivalent_documents() {
+        fs::write(d.join("plain.gltf"), plain.to_string()).unwrap();
+        let expected = red(d, "plain.gltf", &[]);
+        assert!(
+            expected.iter().filter(|&&r| r > 0.0).count() > 20,
+            "{name} shows"
+        );
+        fs::write(d.join("doc.gltf"), doc.to_string()).unwrap();
+        assert_eq!(red(d, "doc.gltf", &[]), expected, "{name}");
+    }
+    // A sparse base alone is another triangle, and the texture varies over the triangle (the
+    // last plain document).
+    let textured = red(d, "plain.gltf", &[]);
+    let mut shades: Vec<u32> = textured.iter().map(|r| (r * 100.0) as u32).collect();
+    shades.sort();
+    shades.dedup();
+    assert!(shades.len() > 3, "{} shades", shades.len());
+    let wrong = [9.0, 9.0, 9.0, 1.0, 0.0, -2.0, 9.0, -9.0, 9.0];
     let base = triangle(|d| d["buffers"][0]["uri"] = data_uri(&le_bytes(&wrong)).into());
     fs::write(d.join("base.gltf"), base.to_string()).unwrap();
-    assert_ne!(red(d, "base.gltf", &[]), dense);
+    fs::write(d.join("dense.gltf"), triangle(|_| {}).to_string()).unwrap();
+    assert_ne!(red(d, "base.gltf", &[]), red(d, "dense.gltf", &[]));
 }
 
 /// A buffer outside the scene's folder is read with `--allow-outside-uris` (or the TOML's
@@ -429,13 +501,16 @@ fn outside_uris_are_read_when_allowed() {
     assert_eq!(red(d, "t.toml", &[]), expected);
 }
 
-/// Every hostile document is committed in `tests/gltf/hostile/` as the test writes it (run with
-/// `QUATRACE_WRITE_HOSTILE=1` to refresh them).
+/// Every hostile document, and every one of [`equivalent_documents`], is committed in
+/// `tests/gltf/hostile/` as the test writes it (run with `QUATRACE_WRITE_HOSTILE=1` to refresh
+/// them).
 #[test]
 fn the_hostile_documents_are_committed() {
     let folder = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gltf/hostile");
     let write = std::env::var_os("QUATRACE_WRITE_HOSTILE").is_some();
-    for (name, doc, _) in hostile_documents() {
+    let hostile = (hostile_documents().into_iter()).map(|(name, doc, _)| (name.to_string(), doc));
+    let equivalent = (equivalent_documents().into_iter()).map(|(name, doc, _)| (name, doc));
+    for (name, doc) in hostile.chain(equivalent) {
         let name = name.replace(|c: char| !c.is_ascii_alphanumeric(), "_");
         let file = folder.join(format!("{name}.gltf"));
         if write {

@@ -56,7 +56,9 @@ pub(super) fn base_color_textures(
                 let at = format!("materials[{m}].pbrMetallicRoughness.baseColorTexture");
                 let what = format!("image {image}'s texels with its sampler's wraps");
                 budget.reserve(path, at, &what, decoded.bytes())?;
-                entry.insert(Arc::new(decoded.clone().with_wrap(u, v))).clone()
+                entry
+                    .insert(Arc::new(decoded.clone().with_wrap(u, v)))
+                    .clone()
             }
         };
         out.push(Some(BaseColorTexture {
