@@ -499,6 +499,33 @@ fn outside_uris_are_read_when_allowed() {
     assert_refused(d, &["render", "t.toml"], "t.gltf", "climbs out");
     fs::write(d.join("t.toml"), toml("allow_outside_uris = true\n")).unwrap();
     assert_eq!(red(d, "t.toml", &[]), expected);
+    // A TOML [[mesh]]'s glTF file: refused, or read with the flag.
+    let mesh = "[[mesh]]\nname = \"m\"\npath = \"scene/t.gltf\"\n[[instance]]\nmesh = \"m\"\n";
+    fs::write(d.join("m.toml"), mesh).unwrap();
+    assert_refused(d, &["render", "m.toml"], "t.gltf", "climbs out");
+    red(d, "m.toml", &["--allow-outside-uris"]);
+}
+
+/// A TOML `[gltf]` file may place nothing (its camera looking at the TOML's meshes), though the
+/// same file alone, drawing nothing, is refused.
+#[test]
+fn a_gltf_shot_may_place_nothing_for_the_tomls_meshes() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let camera_only = triangle(|d| d["scenes"][0]["nodes"] = json!([1]));
+    fs::write(d.join("camera.gltf"), camera_only.to_string()).unwrap();
+    fs::write(d.join("tri.gltf"), triangle(|_| {}).to_string()).unwrap();
+    assert_refused(
+        d,
+        &["render", "camera.gltf"],
+        "camera.gltf",
+        "none of its nodes places a mesh",
+    );
+    let toml = "[gltf]\npath = \"camera.gltf\"\n[[mesh]]\nname = \"m\"\npath = \"tri.gltf\"\n\
+                [[instance]]\nmesh = \"m\"\n";
+    fs::write(d.join("t.toml"), toml).unwrap();
+    // The file's camera is the triangle file's own: the same image.
+    assert_eq!(red(d, "t.toml", &[]), red(d, "tri.gltf", &[]));
 }
 
 /// Every hostile document, and every one of [`equivalent_documents`], is committed in

@@ -83,15 +83,36 @@ fn error(file: &Path, path: impl Into<String>, message: impl Into<String>) -> Sc
     SceneError::new(file, path, message)
 }
 
-/// Loads `path` as a whole scene: its meshes placed by its default scene's nodes, looked at through
-/// the chosen camera (or framed when it has none), at `size` (or 640 wide and as high as the
-/// camera's aspect ratio asks). What it allocates that grows with the file (buffers, textures,
-/// meshes, key frames) is reserved from `budget` before it is allocated, and refused there naming
-/// the field that asks for it.
+/// Loads `path` as a whole scene ([`read`]), which must place a triangle to draw: a file that
+/// places none is an error saying what it holds instead.
 pub fn load(
     path: &Path,
     options: &GltfOptions,
     budget: &mut LoadBudget,
+) -> Result<Scene, SceneError> {
+    read(path, options, budget, true)
+}
+
+/// Loads `path` as a TOML scene's `[gltf]` shot ([`read`]), which may place nothing (a camera and
+/// lights for the TOML's meshes).
+pub fn load_shot(
+    path: &Path,
+    options: &GltfOptions,
+    budget: &mut LoadBudget,
+) -> Result<Scene, SceneError> {
+    read(path, options, budget, false)
+}
+
+/// Reads `path`: its meshes placed by its default scene's nodes, looked at through the chosen
+/// camera (or framed when it has none), at `size` (or 640 wide and as high as the camera's aspect
+/// ratio asks); if `must_draw`, refused when it places no triangle. What it allocates that grows
+/// with the file (buffers, textures, meshes, key frames) is reserved from `budget` before it is
+/// allocated, and refused there naming the field that asks for it.
+fn read(
+    path: &Path,
+    options: &GltfOptions,
+    budget: &mut LoadBudget,
+    must_draw: bool,
 ) -> Result<Scene, SceneError> {
     let (choice, size) = (&options.camera, None::<(u32, u32)>);
     let (mut root, blob) = {
@@ -166,7 +187,7 @@ pub fn load(
         ..
     } = walk;
     warnings.extend(walk_warnings);
-    if let Some(found) = nothing_to_draw(root, &meshes, &instances) {
+    if let Some(found) = (nothing_to_draw(root, &meshes, &instances)).filter(|_| must_draw) {
         return Err(error(
             path,
             "scenes",
@@ -276,14 +297,20 @@ fn nothing_to_draw(
 /// A glTF file as one mesh named `name` (a TOML `[[mesh]] path = "model.glb"`): every mesh its
 /// default scene places, baked into the file's space by its node (mirrored ones with their
 /// windings flipped, so that normals stay outward), with the file's materials. Its camera,
-/// lights and animation are not used (the file is loaded at frame 0). The baked mesh is reserved
+/// lights and animation are not used (the file is loaded at frame 0); its URIs may leave its folder
+/// if `allow_outside_uris` (`--allow-outside-uris`). The baked mesh is reserved
 /// before it is made, and the file's own meshes given back once it is.
 pub fn baked_mesh(
     path: &Path,
     name: &str,
+    allow_outside_uris: bool,
     budget: &mut LoadBudget,
 ) -> Result<(Mesh, Vec<String>, Vec<InputFile>), SceneError> {
-    let scene = load(path, &GltfOptions::default(), budget)?;
+    let options = GltfOptions {
+        allow_outside_uris,
+        ..GltfOptions::default()
+    };
+    let scene = load(path, &options, budget)?;
     let placed = |count: fn(&Mesh) -> usize| -> usize {
         (scene.instances.iter())
             .map(|i| count(&scene.meshes[i.mesh]))

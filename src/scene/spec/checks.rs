@@ -34,6 +34,8 @@ pub(super) struct Context<'a> {
     pub(super) inputs: Vec<InputFile>,
     /// What loading the OBJs may still take.
     pub(super) budget: LoadBudget,
+    /// `--allow-outside-uris`, for a `[[mesh]]`'s glTF file.
+    pub(super) allow_outside_uris: bool,
 }
 
 impl Context<'_> {
@@ -345,6 +347,7 @@ pub fn camera_from_parts(
         warnings: Vec::new(),
         inputs: Vec::new(),
         budget: LoadBudget::unlimited(),
+        allow_outside_uris: false,
     };
     let (camera, _) = camera(&mut cx, spec, width, height)?;
     Ok((camera, cx.warnings))
@@ -638,8 +641,12 @@ pub(super) fn meshes(
                     .take(&full, "OBJ", bytes, super::super::LOAD_BYTES_PER_OBJ_BYTE)?;
                 let extension = full.extension().map(|e| e.to_ascii_lowercase());
                 let mesh = if extension.is_some_and(|e| e == "gltf" || e == "glb") {
-                    let (mesh, warnings, inputs) =
-                        super::super::gltf::baked_mesh(&full, &spec.name, &mut cx.budget)?;
+                    let (mesh, warnings, inputs) = super::super::gltf::baked_mesh(
+                        &full,
+                        &spec.name,
+                        cx.allow_outside_uris,
+                        &mut cx.budget,
+                    )?;
                     cx.warnings.extend(warnings);
                     cx.inputs.extend(inputs);
                     mesh

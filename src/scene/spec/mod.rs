@@ -79,6 +79,7 @@ pub(in crate::scene) fn parse(
         warnings: Vec::new(),
         inputs: vec![InputFile::new(file, "the scene")],
         budget,
+        allow_outside_uris: gltf_flags.allow_outside_uris,
     };
     let mut shot = match spec.gltf.take() {
         Some(g) => Some(gltf_shot(&mut cx, g, base, gltf_flags)?),
@@ -235,7 +236,7 @@ fn gltf_shot(
         super::LOAD_BYTES_PER_OBJ_BYTE,
     )?;
     // The file's own errors name it and their glTF path, after the TOML's field.
-    let mut shot = gltf::load(&path, &options, &mut cx.budget)
+    let mut shot = gltf::load_shot(&path, &options, &mut cx.budget)
         .map_err(|e| cx.error("gltf.path", e.to_string()))?;
     cx.warnings.append(&mut shot.warnings);
     cx.inputs.append(&mut shot.inputs);
