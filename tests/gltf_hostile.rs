@@ -405,7 +405,8 @@ fn textured_triangle(component: u32, normalized: bool, bytes: &[u8], stride: usi
 /// Valid documents quatrace once refused, each with its plain equivalent: sparse accessors (the
 /// triangle's corners substituted into zeros, indices as shorts; corners 0 and 2 over a base
 /// where they are wrong, indices as bytes) and KHR_mesh_quantization's texture coordinates (each
-/// integer type, normalised or not, against the floats they dequantise to).
+/// integer type, normalised or not, against the floats they dequantise to; and once without the
+/// extension declared).
 fn equivalent_documents() -> Vec<(String, Value, Value)> {
     let wrong = [9.0, 9.0, 9.0, 1.0, 0.0, -2.0, 9.0, -9.0, 9.0];
     let corners_0_and_2 = [&CORNERS[..3], &CORNERS[6..]].concat();
@@ -446,6 +447,15 @@ fn equivalent_documents() -> Vec<(String, Value, Value)> {
             textured_triangle(5126, false, &floats, 8),
         ));
     }
+    // Quantized texture coordinates in a file that does not declare the extension: read all the
+    // same, with a warning (tests/gltf_validator.rs checks that it names what the validator does).
+    let (_, quantized, floats) = documents.last().unwrap().clone();
+    let undeclared = quantized.pipe(|d| {
+        let d = d.as_object_mut().unwrap();
+        d.remove("extensionsUsed");
+        d.remove("extensionsRequired");
+    });
+    documents.push(("texcoords_undeclared".to_string(), undeclared, floats));
     documents
 }
 

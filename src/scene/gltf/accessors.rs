@@ -85,6 +85,59 @@ const MATRICES: Allowed = Allowed::new(&[T::Mat4], FLOAT, &[]);
 const ROTATIONS: Allowed = Allowed::new(&[T::Vec4], FLOAT, INTEGERS);
 const MORPH_WEIGHTS: Allowed = Allowed::new(&[T::Scalar], FLOAT, INTEGERS);
 
+/// glTF 2.0's own types (without KHR_mesh_quantization) for positions, normals and morph target
+/// deltas, and for texture coordinates.
+const CORE_VECTORS: Allowed = Allowed::new(&[T::Vec3], FLOAT, &[]);
+const CORE_TEX_COORDS: Allowed = Allowed::new(&[T::Vec2], FLOAT, &[C::U8, C::U16]);
+
+/// A warning for each attribute or morph target delta of KHR_mesh_quantization's types in a file
+/// that does not declare the extension in `extensionsUsed` (read all the same).
+pub(super) fn undeclared_quantization(root: &json::Root) -> Vec<String> {
+    use json::mesh::Semantic as S;
+    if root
+        .extensions_used
+        .iter()
+        .any(|e| e == "KHR_mesh_quantization")
+    {
+        return Vec::new();
+    }
+    let mut warnings = Vec::new();
+    let mut check = |index: usize, at: String, core: &Allowed| {
+        if !core.admits(&root.accessors[index]) {
+            warnings.push(format!(
+                "{at}: accessor {index} has KHR_mesh_quantization's types, but the file does \
+                 not declare the extension in extensionsUsed; read as the extension says"
+            ));
+        }
+    };
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            let at = format!("meshes[{m}].primitives[{p}]");
+            for (semantic, index) in &primitive.attributes {
+                let core = match semantic {
+                    Valid(S::Positions | S::Normals) => &CORE_VECTORS,
+                    Valid(S::TexCoords(_)) => &CORE_TEX_COORDS,
+                    _ => continue,
+                };
+                let name = semantic.to_string();
+                check(index.value(), format!("{at}.attributes.{name}"), core);
+            }
+            for (k, target) in primitive.targets.iter().flatten().enumerate() {
+                for (name, index) in [("POSITION", target.positions), ("NORMAL", target.normals)] {
+                    if let Some(index) = index {
+                        check(
+                            index.value(),
+                            format!("{at}.targets[{k}].{name}"),
+                            &CORE_VECTORS,
+                        );
+                    }
+                }
+            }
+        }
+    }
+    warnings
+}
+
 /// Checks `accessors[index]`, named at `at`, against `allowed`.
 fn check_type(
     path: &Path,
@@ -503,6 +556,26 @@ fn dequantised(c: f32, scale: f32, normalized: bool) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn quantized_attributes_are_warned_about_unless_the_extension_is_declared() {
+        let root = |used: &str| -> json::Root {
+            serde_json::from_value(serde_json::json!({
+                "asset": {"version": "2.0"},
+                "extensionsUsed": [used],
+                "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}}]}],
+                "accessors": [
+                    {"componentType": 5123, "count": 3, "type": "VEC3"},
+                    {"componentType": 5123, "normalized": true, "count": 3, "type": "VEC2"}
+                ]
+            }))
+            .unwrap()
+        };
+        let warnings = undeclared_quantization(&root("KHR_lights_punctual"));
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(warnings[0].starts_with("meshes[0].primitives[0].attributes.POSITION: accessor 0"));
+        assert!(undeclared_quantization(&root("KHR_mesh_quantization")).is_empty());
+    }
 
     #[test]
     fn normalised_integers_dequantise_as_the_specification_says() {

@@ -11,7 +11,7 @@ mod materials;
 mod meshes;
 mod nodes;
 
-use accessors::check_accessors;
+use accessors::{check_accessors, undeclared_quantization};
 use animation::{channels, Animator};
 use buffers::{buffers, UriBase};
 use cameras::choose_camera;
@@ -207,7 +207,10 @@ fn read(
             animation.instances.push((i, track));
         }
     }
-    for warning in unknown_extensions(root) {
+    for warning in unknown_extensions(root)
+        .into_iter()
+        .chain(undeclared_quantization(root))
+    {
         warnings.push(format!("{}: {warning}", path.display()));
     }
     let bounds = world_bounds(&meshes, &instances);
