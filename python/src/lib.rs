@@ -309,6 +309,7 @@ impl PyScene {
         let options = GltfOptions {
             camera: camera_choice(camera)?,
             fps,
+            allow_outside_uris: false,
         };
         let budget = LoadBudget::new(memory::default_limit());
         let loaded = py.detach(|| quatrace::scene::Scene::load_with(&path, budget, &options));
