@@ -11,9 +11,9 @@ mod materials;
 mod meshes;
 mod nodes;
 
-use accessors::check_accessors;
+use accessors::{check_accessors, undeclared_quantization};
 use animation::{channels, Animator, Tracked};
-use buffers::buffers;
+use buffers::{buffers, UriBase};
 use cameras::choose_camera;
 use document::{check_indices, parse, unknown_extensions};
 use materials::{base_color_textures, material};
@@ -41,6 +41,9 @@ pub struct GltfOptions {
     pub camera: CameraChoice,
     /// `--fps`: frame `F` is the animation at `F / fps` seconds ([`DEFAULT_FPS`] if not given).
     pub fps: Option<f64>,
+    /// `--allow-outside-uris`: buffers and images may be files outside the scene's folder
+    /// (absolute URIs, or climbing out with `..`), which are refused otherwise.
+    pub allow_outside_uris: bool,
 }
 
 /// Frames per second of a glTF animation when neither the flags nor the TOML give them.
@@ -60,6 +63,7 @@ impl GltfOptions {
                 named => named.clone(),
             },
             fps: flags.fps.or(self.fps),
+            allow_outside_uris: flags.allow_outside_uris || self.allow_outside_uris,
         }
     }
 }
@@ -79,53 +83,84 @@ fn error(file: &Path, path: impl Into<String>, message: impl Into<String>) -> Sc
     SceneError::new(file, path, message)
 }
 
-/// Loads `path` as a whole scene: its meshes placed by its default scene's nodes, looked at through
-/// the chosen camera (or framed when it has none), at `size` (or 640 wide and as high as the
-/// camera's aspect ratio asks). What it allocates that grows with the file (buffers, textures,
-/// meshes, key frames) is reserved from `budget` before it is allocated, and refused there naming
-/// the field that asks for it.
+/// Loads `path` as a whole scene ([`read`]), which must place a triangle to draw: a file that
+/// places none is an error saying what it holds instead.
 pub fn load(
     path: &Path,
     options: &GltfOptions,
     budget: &mut LoadBudget,
 ) -> Result<Scene, SceneError> {
-    read(path, options, Looking::Through, budget)
+    read(path, options, Purpose::Scene, budget)
 }
 
-/// Whether a file is read to be looked at through its camera, or for its meshes only (the
-/// framing camera then stands in, and the file's cameras are not looked at).
+/// Loads `path` as a TOML scene's `[gltf]` shot ([`read`]), which may place nothing (a camera and
+/// lights for the TOML's meshes).
+pub fn load_shot(
+    path: &Path,
+    options: &GltfOptions,
+    budget: &mut LoadBudget,
+) -> Result<Scene, SceneError> {
+    read(path, options, Purpose::Shot, budget)
+}
+
+/// What a file is read for: a whole scene, looked at through its camera; a TOML's `[gltf]` shot,
+/// looked at through its camera, which may place nothing (its camera and lights then serve the
+/// TOML's meshes); or its meshes only (the framing camera stands in, and the file's cameras are
+/// not looked at, so an orthographic one is no error).
 #[derive(Clone, Copy, PartialEq, Eq)]
-enum Looking {
-    Through,
-    Nowhere,
+enum Purpose {
+    Scene,
+    Shot,
+    Meshes,
 }
 
-/// [`load`], looking through the file's camera or not.
+impl Purpose {
+    fn looks_through_camera(self) -> bool {
+        self != Purpose::Meshes
+    }
+
+    fn must_draw(self) -> bool {
+        self != Purpose::Shot
+    }
+}
+
+/// Reads `path`: its meshes placed by its default scene's nodes, looked at through the chosen
+/// camera (or framed when it has none), at `size` (or 640 wide and as high as the camera's aspect
+/// ratio asks); refused when it places no triangle unless `purpose` is a shot. What it allocates
+/// that grows with the file (buffers, textures, meshes, key frames) is reserved from `budget`
+/// before it is allocated, and refused there naming the field that asks for it.
 fn read(
     path: &Path,
     options: &GltfOptions,
-    looking: Looking,
+    purpose: Purpose,
     budget: &mut LoadBudget,
 ) -> Result<Scene, SceneError> {
     let (choice, size) = (&options.camera, None::<(u32, u32)>);
-    let (root, blob) = {
+    let (mut root, blob) = {
         let bytes = std::fs::read(path)
             .map_err(|e| error(path, "file", format!("cannot read the glTF file: {e}")))?;
         parse(path, &bytes)?
     };
     check_indices(path, &root)?;
+    // The crate refuses any required extension it does not know itself (KHR_mesh_quantization);
+    // those left are quatrace's own (checked above), so the crate validates without them.
+    let required = std::mem::take(&mut root.extensions_required);
     let mut root = gltf::Document::from_json(root)
         .map_err(|e| error(path, "file", format!("not a valid glTF 2.0 document: {e}")))?
         .into_json();
-    let base = path.parent().unwrap_or(Path::new("."));
+    root.extensions_required = required;
+    let base = UriBase {
+        folder: path.parent().unwrap_or(Path::new(".")),
+        allow_outside: options.allow_outside_uris,
+    };
     let mut inputs = vec![InputFile::new(path, "the scene (glTF)")];
-    let buffers = buffers(path, &mut root, base, blob, &mut inputs, budget)?;
+    let buffers = buffers(path, &mut root, &base, blob, &mut inputs, budget)?;
     // Validated above: only the buffer views' offsets have moved, to where their bytes now are.
     let document = gltf::Document::from_json_without_validation(root);
     let root = document.as_json();
-    check_accessors(path, root)?;
+    check_accessors(path, root, &buffers.bytes)?;
     let mut warnings = Vec::new();
-    let textures = base_color_textures(path, root, &buffers.bytes, base, &mut inputs, budget)?;
+    let textures = base_color_textures(path, root, &buffers.bytes, &base, &mut inputs, budget)?;
     let materials: Vec<Material> = (document.materials())
         .zip(&textures)
         .map(|(m, texture)| material(&m, texture))
@@ -160,6 +195,13 @@ fn read(
         ..
     } = walk;
     warnings.extend(walk_warnings);
+    if let Some(found) = (nothing_to_draw(root, &meshes, &instances)).filter(|_| purpose.must_draw()) {
+        return Err(error(
+            path,
+            "scenes",
+            format!("the default scene places no triangle to draw: {found}"),
+        ));
+    }
     let animator = Animator {
         file: path,
         nodes: document.nodes().collect(),
@@ -173,13 +215,17 @@ fn read(
             animation.instances.push((i, track));
         }
     }
-    for warning in unknown_extensions(root) {
+    for warning in unknown_extensions(root)
+        .into_iter()
+        .chain(undeclared_quantization(root))
+    {
         warnings.push(format!("{}: {warning}", path.display()));
     }
     let bounds = world_bounds(&meshes, &instances);
-    let chosen = match looking {
-        Looking::Through => choose_camera(path, &document, &cameras, choice, &mut warnings)?,
-        Looking::Nowhere => None,
+    let chosen = if purpose.looks_through_camera() {
+        choose_camera(path, &document, &cameras, choice, &mut warnings)?
+    } else {
+        None
     };
     let (camera, framed_bounds) = match chosen {
         Some((placement, yfov, asked_size, node)) => {
@@ -220,18 +266,61 @@ fn read(
     Ok(scene)
 }
 
+/// What a scene whose `instances` of `meshes` place no triangle holds instead (`None` if they
+/// place one): no mesh, no node placing one, or primitives that are not surfaces or are empty.
+fn nothing_to_draw(
+    root: &gltf::json::Root,
+    meshes: &[Mesh],
+    instances: &[super::Instance],
+) -> Option<String> {
+    if instances
+        .iter()
+        .any(|i| !meshes[i.mesh].triangles.is_empty())
+    {
+        return None;
+    }
+    let primitives: Vec<_> = root.meshes.iter().flat_map(|m| &m.primitives).collect();
+    if primitives.is_empty() {
+        let meshes = root.meshes.len();
+        return Some(format!("the file has {meshes} meshes and no primitives"));
+    }
+    if instances.is_empty() {
+        return Some("none of its nodes places a mesh".into());
+    }
+    let mut modes: Vec<String> = (primitives.iter())
+        .map(|p| match p.mode {
+            gltf::json::validation::Checked::Valid(mode) => format!("{mode:?}"),
+            gltf::json::validation::Checked::Invalid => "of an unknown mode".into(),
+        })
+        .collect();
+    modes.sort();
+    modes.dedup();
+    Some(format!(
+        "its {} primitives are {} (points and lines are not surfaces; a surface of fewer than \
+         three indices has no triangle)",
+        primitives.len(),
+        modes.join(", ")
+    ))
+}
+
 /// A glTF file as one mesh named `name` (a TOML `[[mesh]] path = "model.glb"`): every mesh its
 /// default scene places, baked into the file's space by its node (mirrored ones with their
 /// windings flipped, so that normals stay outward), with the file's materials. Its camera,
 /// lights and animation are not used (the file is loaded at frame 0; its cameras are not looked at,
-/// so an orthographic one is no error). The baked mesh is reserved
+/// so an orthographic one is no error); its URIs may leave its folder if `allow_outside_uris`
+/// (`--allow-outside-uris`). The baked mesh is reserved
 /// before it is made, and the file's own meshes given back once it is.
 pub fn baked_mesh(
     path: &Path,
     name: &str,
+    allow_outside_uris: bool,
     budget: &mut LoadBudget,
 ) -> Result<(Mesh, Vec<String>, Vec<InputFile>), SceneError> {
-    let scene = read(path, &GltfOptions::default(), Looking::Nowhere, budget)?;
+    let options = GltfOptions {
+        allow_outside_uris,
+        ..GltfOptions::default()
+    };
+    let scene = read(path, &options, Purpose::Meshes, budget)?;
     let placed = |count: fn(&Mesh) -> usize| -> usize {
         (scene.instances.iter())
             .map(|i| count(&scene.meshes[i.mesh]))

@@ -79,6 +79,7 @@ pub(in crate::scene) fn parse(
         warnings: Vec::new(),
         inputs: vec![InputFile::new(file, "the scene")],
         budget,
+        allow_outside_uris: gltf_flags.allow_outside_uris,
     };
     let mut shot = match spec.gltf.take() {
         Some(g) => Some(gltf_shot(&mut cx, g, base, gltf_flags)?),
@@ -214,7 +215,13 @@ fn gltf_shot(
         Some(GltfCamera::Index(i)) => CameraChoice::Named(i.to_string()),
         Some(GltfCamera::Name(name)) => CameraChoice::Named(name),
     };
-    let options = GltfOptions { camera, fps }.overridden_by(flags);
+    let allow_outside_uris = spec.allow_outside_uris.unwrap_or(false);
+    let options = GltfOptions {
+        camera,
+        fps,
+        allow_outside_uris,
+    }
+    .overridden_by(flags);
     let path = base.join(&spec.path);
     if let Some(problem) = super::unreadable_input(&path) {
         return Err(cx.error(
@@ -229,7 +236,7 @@ fn gltf_shot(
         super::LOAD_BYTES_PER_OBJ_BYTE,
     )?;
     // The file's own errors name it and their glTF path, after the TOML's field.
-    let mut shot = gltf::load(&path, &options, &mut cx.budget)
+    let mut shot = gltf::load_shot(&path, &options, &mut cx.budget)
         .map_err(|e| cx.error("gltf.path", e.to_string()))?;
     cx.warnings.append(&mut shot.warnings);
     cx.inputs.append(&mut shot.inputs);
