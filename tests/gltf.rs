@@ -607,24 +607,6 @@ fn a_toml_mesh_may_be_a_gltf_file() {
     assert!(both > 1000, "{both}");
 }
 
-/// A TOML `[camera]` and `[image]` of `scene`'s camera numbers, at `width × height`.
-fn camera_toml(scene: &Scene, width: u32, height: u32) -> String {
-    let c = &scene.camera;
-    let q = c.orientation.to_xyzw();
-    format!(
-        "[camera]\nposition = [{:?}, {:?}, {:?}]\nrotation = [{:?}, {:?}, {:?}, {:?}]\n\
-         fov_y_deg = {:?}\n[image]\nwidth = {width}\nheight = {height}\n",
-        c.position.x,
-        c.position.y,
-        c.position.z,
-        q[0],
-        q[1],
-        q[2],
-        q[3],
-        c.fov_y.to_degrees(),
-    )
-}
-
 /// The largest difference of `R G B` over the pixels both images cover, and how many those are.
 fn largest_colour_difference(a: &Exr, b: &Exr) -> (f32, usize) {
     let (mut largest, mut both) = (0.0f32, 0);

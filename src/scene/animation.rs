@@ -1,6 +1,7 @@
 //! Key-frame animation: tracks of (frame, position, rotation) keys for the camera and instances,
 //! positions interpolated linearly and rotations by slerp (docs/math.md) — never matrices or angles.
 
+use super::gltf::Deformation;
 use crate::quat::Quaternion;
 use glam::DVec3;
 
@@ -75,6 +76,8 @@ pub struct Animation {
     pub camera: Option<Track>,
     /// The moving instances' tracks.
     pub instances: InstanceTracks,
+    /// The meshes whose vertices move (glTF skins and morph targets), each posing itself.
+    pub deformations: Vec<Deformation>,
 }
 
 /// The tracks of the instances that move, each with its instance index.
@@ -83,7 +86,7 @@ pub type InstanceTracks = Vec<(usize, Track)>;
 impl Animation {
     /// Whether nothing moves.
     pub fn is_empty(&self) -> bool {
-        self.camera.is_none() && self.instances.is_empty()
+        self.camera.is_none() && self.instances.is_empty() && self.deformations.is_empty()
     }
 
     /// How many keys all the tracks have together.
@@ -102,6 +105,7 @@ impl Animation {
             .iter()
             .chain(self.instances.iter().map(|(_, track)| track))
             .map(Track::frames)
+            .chain(self.deformations.iter().filter_map(Deformation::frames))
             .reduce(|(lo, hi), (a, b)| (lo.min(a), hi.max(b)))
     }
 }
@@ -155,6 +159,7 @@ mod tests {
         let animation = Animation {
             camera: Track::new(vec![key(2.0, 0.0, 0.0), key(10.0, 0.0, 0.0)]),
             instances: vec![(3, track())],
+            deformations: Vec::new(),
         };
         assert_eq!(animation.frames(), Some((0.0, 30.0)));
         assert_eq!(animation.key_count(), 2 + 3);

@@ -529,10 +529,14 @@ impl Scene {
             let transform = &mut self.instances[*index].transform;
             (transform.translation, transform.rotation) = track.at(frame);
         }
+        for deformation in &mut self.animation.deformations {
+            deformation.set_frame(frame, &mut self.meshes[deformation.mesh]);
+        }
     }
 
-    /// What [`Scene::set_frame`] changes, exactly (`f64`s printed to round-trip): the camera and
-    /// the animated instances' poses. Two frames with the same pose make the same image.
+    /// What [`Scene::set_frame`] changes, exactly (`f64`s printed to round-trip): the camera, the
+    /// animated instances' poses and the deformed meshes' (their morph target weights and joint
+    /// matrices). Two frames with the same pose make the same image.
     pub fn pose(&self) -> String {
         let c = &self.camera;
         let mut pose = format!(
@@ -542,6 +546,9 @@ impl Scene {
         for (index, _) in &self.animation.instances {
             let t = &self.instances[*index].transform;
             pose += &format!("instance {index} = {:?} {:?}\n", t.translation, t.rotation);
+        }
+        for deformation in &self.animation.deformations {
+            pose += &format!("mesh {} = {:?}\n", deformation.mesh, deformation.pose());
         }
         pose
     }

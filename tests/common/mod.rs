@@ -179,3 +179,21 @@ pub fn without_image_hash(mut bytes: Vec<u8>) -> Vec<u8> {
     bytes[start..start + 64].fill(b'0');
     bytes
 }
+
+/// A TOML `[camera]` and `[image]` of `scene`'s camera numbers, at `width × height`.
+pub fn camera_toml(scene: &quatrace::scene::Scene, width: u32, height: u32) -> String {
+    let c = &scene.camera;
+    let q = c.orientation.to_xyzw();
+    format!(
+        "[camera]\nposition = [{:?}, {:?}, {:?}]\nrotation = [{:?}, {:?}, {:?}, {:?}]\n\
+         fov_y_deg = {:?}\n[image]\nwidth = {width}\nheight = {height}\n",
+        c.position.x,
+        c.position.y,
+        c.position.z,
+        q[0],
+        q[1],
+        q[2],
+        q[3],
+        c.fov_y.to_degrees(),
+    )
+}

@@ -1,7 +1,8 @@
-//! glTF animation: the translation and rotation channels of nodes, read and sampled, and the
+//! glTF animation: the translation, rotation and weights channels of nodes, read and sampled, and the
 //! tracks of the meshes and cameras below the animated nodes.
 
 use super::error;
+use super::morphs::MorphWeights;
 use super::nodes::{local_placement, node_path, Placement};
 use crate::quat::Quaternion;
 use crate::scene::budget::bytes_of;
@@ -12,6 +13,7 @@ use std::path::Path;
 
 /// A node's animated translation or rotation: key times in seconds and values, LINEAR (lerp,
 /// slerp) or STEP.
+#[derive(Clone, Debug, PartialEq)]
 pub(super) struct Sampler<T> {
     pub(super) times: Vec<f64>,
     pub(super) values: Vec<T>,
@@ -36,14 +38,16 @@ impl<T: Copy> Sampler<T> {
 }
 
 /// The animated parts of one node.
-#[derive(Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub(super) struct NodeChannels {
     pub(super) translation: Option<Sampler<DVec3>>,
     pub(super) rotation: Option<Sampler<Quaternion>>,
+    /// The weights of its mesh's morph targets ([`MorphWeights`]).
+    pub(super) weights: Option<MorphWeights>,
 }
 
-/// Every node's translation and rotation channels, by node index (scale and weights channels and
-/// CUBICSPLINE interpolation are warned about and left out), and the bytes reserved for them
+/// Every node's translation, rotation and morph target weights channels, by node index (scale
+/// channels and CUBICSPLINE interpolation are warned about and left out), and the bytes reserved for them
 /// (each channel's key times and values, before they are read).
 pub(super) fn channels(
     file: &Path,
@@ -102,7 +106,11 @@ pub(super) fn channels(
                     if !values.iter().all(|v| v.is_finite()) {
                         return Err(bad_value("holds a translation that is not finite"));
                     }
-                    node.translation = Some(Sampler { times, values, step });
+                    node.translation = Some(Sampler {
+                        times,
+                        values,
+                        step,
+                    });
                 }
                 ReadOutputs::Rotations(values) => {
                     let values = values.into_f32();
@@ -120,8 +128,14 @@ pub(super) fn channels(
                         step,
                     });
                 }
+                ReadOutputs::MorphTargetWeights(values) => {
+                    let target = channel.target().node();
+                    let weights = MorphWeights::read(file, &at, &target, times, step, values)?;
+                    node.weights = Some(weights);
+                }
                 _ => warnings.push(format!(
-                    "{}: {at}: only translation and rotation are animated; this channel is left out",
+                    "{}: {at}: only translation, rotation and weights are animated; this channel \
+                     is left out",
                     file.display()
                 )),
             }
@@ -131,7 +145,7 @@ pub(super) fn channels(
 }
 
 /// Reserves what reading `channel` (at `at`) takes, from its accessors' counts: its key times
-/// and, for a translation or a rotation, its values. Returns the bytes reserved.
+/// and, for a translation, a rotation or morph target weights, its values. Returns the bytes reserved.
 pub(super) fn reserve_channel(
     file: &Path,
     at: &str,
@@ -143,6 +157,7 @@ pub(super) fn reserve_channel(
     let value = match channel.target().property() {
         Property::Translation => size_of::<DVec3>(),
         Property::Rotation => size_of::<Quaternion>(),
+        Property::MorphTargetWeights => size_of::<f64>(),
         _ => 0,
     };
     let sampler = channel.sampler();

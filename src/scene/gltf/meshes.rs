@@ -1,15 +1,19 @@
-//! glTF meshes: primitives triangulated, their attributes read, and what they take reserved.
+//! glTF meshes: primitives triangulated, their attributes read (with the morph targets, joints
+//! and weights of the meshes that have them), and what they take reserved.
 
 use super::error;
 use super::materials::{base_color, BaseColorTexture};
+use super::morphs::read_targets;
+use super::skins::{joint_sets, read_influences, Influences, Rest};
 use crate::scene::budget::mesh_bytes;
 use crate::scene::{LoadBudget, Material, Mesh, SceneError, MAX_COORDINATE};
 use glam::{Vec2, Vec3};
 use std::path::Path;
 
 /// One glTF mesh as one quatrace mesh: every triangle primitive (strips and fans triangulated), in
-/// the file's order of primitives and triangles; its triangle index is `id.primitive`. What it
-/// takes is reserved first ([`reserve_primitives`]).
+/// the file's order of primitives and triangles; its triangle index is `id.primitive`. A mesh
+/// with morph targets or joints comes with its [`Rest`] vertices, to be posed from. What it takes
+/// is reserved first ([`reserve_primitives`]).
 pub(super) fn mesh(
     path: &Path,
     source: &gltf::Mesh,
@@ -18,11 +22,18 @@ pub(super) fn mesh(
     textures: &[Option<BaseColorTexture>],
     warnings: &mut Vec<String>,
     budget: &mut LoadBudget,
-) -> Result<Mesh, SceneError> {
+) -> Result<(Mesh, Option<Rest>), SceneError> {
     let name = source
         .name()
         .map_or(format!("mesh {}", source.index()), str::to_string);
     let (vertices, triangles, reading) = reserve_primitives(path, source, materials.len(), budget)?;
+    let mut rest = deformable(source).map(|sets| Rest {
+        influences: Influences {
+            per_vertex: 4 * sets,
+            ..Influences::default()
+        },
+        ..Rest::default()
+    });
     let mut mesh = Mesh {
         name,
         positions: Vec::with_capacity(vertices),
@@ -73,8 +84,19 @@ pub(super) fn mesh(
                 format!("index {bad} is beyond the {count} vertices"),
             ));
         }
+        if let Some(warning) = partial_triangle(primitive.mode(), indices.len()) {
+            warnings.push(format!("{}: {at}: {warning}", path.display()));
+        }
         let corners = triangulate(primitive.mode(), &indices);
         let normals: Option<Vec<[f32; 3]>> = reader.read_normals().map(Iterator::collect);
+        if let Some(rest) = &mut rest {
+            let first = rest.influences.primitives.is_empty();
+            read_targets(path, &at, &reader, count as usize, &mut rest.targets, first)?;
+            read_influences(path, &at, &reader, count as usize, &mut rest.influences)?;
+            let normal = |i: usize| normals.as_ref().and_then(|n| n.get(i)).copied();
+            (rest.normals)
+                .extend((0..count as usize).map(|i| Vec3::from(normal(i).unwrap_or_default())));
+        }
         let texture = (primitive.material().index()).and_then(|m| textures[m].as_ref());
         let uvs = primitive_uvs(path, &at, &reader, texture, warnings)?;
         let color = base_color(&primitive.material());
@@ -103,6 +125,12 @@ pub(super) fn mesh(
     if any_normals {
         mesh.surface.corner_normals = corner_normals;
     }
+    if let Some(rest) = &mut rest {
+        rest.positions = mesh.positions.clone();
+        if !any_normals {
+            rest.normals = Vec::new();
+        }
+    }
     if any_uvs {
         mesh.surface.corner_uvs = corner_uvs;
     }
@@ -112,7 +140,16 @@ pub(super) fn mesh(
         ..Material::default()
     });
     budget.release(reading);
-    Ok(mesh)
+    Ok((mesh, rest))
+}
+
+/// Whether `source` is posed from its rest vertices (it has morph targets or joints): then how
+/// many `JOINTS_n` sets its surface primitives have at most.
+fn deformable(source: &gltf::Mesh) -> Option<usize> {
+    let surfaces = || source.primitives().filter(|p| is_surface(p.mode()));
+    let sets = surfaces().map(|p| joint_sets(&p)).max().unwrap_or(0);
+    let targets = surfaces().any(|p| p.morph_targets().len() > 0);
+    (sets > 0 || targets).then_some(sets)
 }
 
 /// `meshes[m].primitives[p]`.
@@ -154,6 +191,7 @@ pub(super) fn reserve_primitives(
     let copy = ((materials + 1) * size_of::<Material>()) as u64;
     budget.reserve(path, &at, "its copy of the file's materials", copy)?;
     let (mut vertices, mut triangles, mut reading) = (0, 0, 0);
+    let deformed = deformable(source);
     for primitive in source.primitives().filter(|p| is_surface(p.mode())) {
         // An accessor without a buffer view has no data to read (checked: the rest lie in theirs).
         let count = |accessor: Option<gltf::Accessor>| {
@@ -164,11 +202,15 @@ pub(super) fn reserve_primitives(
         let pieces = triangle_count(primitive.mode(), indices);
         let what = format!("its {corners} vertices and {pieces} triangles");
         let at = primitive_path(source, &primitive);
-        budget.reserve(path, at, &what, mesh_bytes(corners, pieces))?;
+        let kept =
+            mesh_bytes(corners, pieces) + corners * rest_bytes_per_vertex(&primitive, deformed);
+        budget.reserve(path, at, &what, kept)?;
         vertices += corners;
         triangles += pieces;
         // Positions, normals and texture coordinates; indices; triangles.
-        let per_vertex = 2 * size_of::<[f32; 3]>() + size_of::<Vec2>();
+        // And a set of joints and weights at a time.
+        let per_vertex =
+            2 * size_of::<[f32; 3]>() + size_of::<Vec2>() + size_of::<([u16; 4], [f32; 4])>();
         let read = corners * per_vertex as u64
             + indices * size_of::<u32>() as u64
             + pieces * size_of::<[u32; 3]>() as u64;
@@ -177,6 +219,18 @@ pub(super) fn reserve_primitives(
     let what = "reading its largest primitive's attributes and indices";
     budget.reserve(path, at, what, reading)?;
     Ok((vertices as usize, triangles as usize, reading))
+}
+
+/// What the [`Rest`] of a mesh with `sets` sets of joints (`None`: no rest) keeps for each vertex
+/// of `primitive`: its position and normal, each morph target's displacements of them, and four
+/// joints and weights a set.
+fn rest_bytes_per_vertex(primitive: &gltf::Primitive, sets: Option<usize>) -> u64 {
+    use std::mem::size_of;
+    let Some(sets) = sets else {
+        return 0;
+    };
+    let vectors = 2 + 2 * primitive.morph_targets().len();
+    (vectors * size_of::<Vec3>() + 4 * sets * (size_of::<u16>() + size_of::<f32>())) as u64
 }
 
 /// A primitive's texture coordinates, as quatrace's `(u, 1 − v)` (glTF's `v` points down the
@@ -210,6 +264,26 @@ pub(super) fn primitive_uvs<'a, F: Clone + Fn(gltf::Buffer<'a>) -> Option<&'a [u
         ));
     }
     Ok(Some(uvs))
+}
+
+/// What is wrong with a surface primitive of `mode` with `count` corners (its indices, or its
+/// vertices without them) that do not all make whole triangles, if something is: a triangle list
+/// with a count that is not a multiple of 3, a strip or fan of 1 or 2. Those corners are left out
+/// ([`triangulate`]).
+pub(super) fn partial_triangle(mode: gltf::mesh::Mode, count: usize) -> Option<String> {
+    use gltf::mesh::Mode;
+    match mode {
+        Mode::Triangles if count % 3 != 0 => Some(format!(
+            "its {count} corners (indices, or vertices without indices) are not a multiple of 3: \
+             the last {} make no whole triangle and are left out",
+            count % 3
+        )),
+        Mode::TriangleStrip | Mode::TriangleFan if (1..3).contains(&count) => Some(format!(
+            "its {count} corners (indices, or vertices without indices) are fewer than the 3 of \
+             a triangle: it has none"
+        )),
+        _ => None,
+    }
 }
 
 /// The triangles of a primitive's index list.

@@ -9,7 +9,9 @@ mod cameras;
 mod document;
 mod materials;
 mod meshes;
+mod morphs;
 mod nodes;
+mod skins;
 
 use accessors::check_accessors;
 use animation::{channels, Animator};
@@ -19,6 +21,8 @@ use document::{check_indices, parse, unknown_extensions};
 use materials::{base_color_textures, material};
 use meshes::mesh;
 use nodes::{Placement, Walk};
+use skins::Deformer;
+pub use skins::{Deformation, Pose};
 
 use super::budget::mesh_bytes;
 use super::Lighting;
@@ -112,7 +116,7 @@ pub fn load(
         .zip(&textures)
         .map(|(m, texture)| material(&m, texture))
         .collect();
-    let meshes = (document.meshes())
+    let (mut meshes, rests): (Vec<Mesh>, Vec<_>) = (document.meshes())
         .map(|m| {
             mesh(
                 path,
@@ -124,7 +128,9 @@ pub fn load(
                 budget,
             )
         })
-        .collect::<Result<Vec<_>, _>>()?;
+        .collect::<Result<Vec<_>, _>>()?
+        .into_iter()
+        .unzip();
     let (channels, channel_bytes) =
         channels(path, &document, &buffers.bytes, &mut warnings, budget)?;
     let mut walk = Walk {
@@ -147,7 +153,7 @@ pub fn load(
     }
     let Walk {
         parents,
-        instances,
+        mut instances,
         instance_nodes,
         cameras,
         lights,
@@ -164,10 +170,29 @@ pub fn load(
     };
     let mut animation = Animation::default();
     for (i, &node) in instance_nodes.iter().enumerate() {
+        // A skinned mesh's node does not place it (its joints do).
+        if animator.nodes[node].skin().is_some() {
+            continue;
+        }
         if let Some(track) = animator.track(node, budget)? {
             animation.instances.push((i, track));
         }
     }
+    let deformer = Deformer {
+        file: path,
+        document: &document,
+        nodes: document.nodes().collect(),
+        buffers: &buffers.bytes,
+        rests: rests
+            .into_iter()
+            .map(|r| r.map(std::sync::Arc::new))
+            .collect(),
+        parents: &animator.parents,
+        channels: &channels,
+        fps: options.fps(),
+    };
+    animation.deformations =
+        deformer.deform(&mut meshes, &mut instances, &instance_nodes, budget)?;
     for warning in unknown_extensions(root) {
         warnings.push(format!("{}: {warning}", path.display()));
     }

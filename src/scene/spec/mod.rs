@@ -141,6 +141,10 @@ pub(in crate::scene) fn parse(
             (framing_camera(bounds, width, height), Some(bounds), None)
         }
     };
+    // The [gltf] file's meshes come first, so that its deformed meshes keep their indices.
+    let deformations = (shot.as_mut())
+        .map(|shot| std::mem::take(&mut shot.animation.deformations))
+        .unwrap_or_default();
     let lighting = match shot {
         Some(shot) if !has_lights => Lighting {
             samples_per_pixel: lighting.samples_per_pixel,
@@ -156,6 +160,7 @@ pub(in crate::scene) fn parse(
         animation: Animation {
             camera: camera_track,
             instances: instance_tracks,
+            deformations,
         },
         lighting,
         warnings: cx.warnings,
