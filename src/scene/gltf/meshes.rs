@@ -273,7 +273,7 @@ pub(super) fn primitive_uvs<'a, F: Clone + Fn(gltf::Buffer<'a>) -> Option<&'a [u
 pub(super) fn partial_triangle(mode: gltf::mesh::Mode, count: usize) -> Option<String> {
     use gltf::mesh::Mode;
     match mode {
-        Mode::Triangles if count % 3 != 0 => Some(format!(
+        Mode::Triangles if !count.is_multiple_of(3) => Some(format!(
             "its {count} corners (indices, or vertices without indices) are not a multiple of 3: \
              the last {} make no whole triangle and are left out",
             count % 3
@@ -309,5 +309,33 @@ pub(super) fn triangulate(mode: gltf::mesh::Mode, indices: &[u32]) -> Vec<[u32; 
             .map(|i| [indices[i], indices[i + 1], indices[0]])
             .collect(),
         _ => Vec::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gltf::mesh::Mode;
+
+    #[test]
+    fn corners_that_make_no_whole_triangle_are_named_and_left_out() {
+        for count in [0, 3, 6] {
+            assert_eq!(partial_triangle(Mode::Triangles, count), None);
+        }
+        for (count, left) in [(4, 1), (8, 2)] {
+            let warning = partial_triangle(Mode::Triangles, count).unwrap();
+            assert!(
+                warning.contains(&format!("the last {left} make no")),
+                "{warning}"
+            );
+            let indices: Vec<u32> = (0..count as u32).collect();
+            assert_eq!(triangulate(Mode::Triangles, &indices).len(), count / 3);
+        }
+        for mode in [Mode::TriangleStrip, Mode::TriangleFan] {
+            assert!(partial_triangle(mode, 2).is_some());
+            assert_eq!(triangulate(mode, &[0, 1]), Vec::<[u32; 3]>::new());
+            assert_eq!(partial_triangle(mode, 0), None);
+            assert_eq!(partial_triangle(mode, 4), None);
+        }
     }
 }

@@ -490,8 +490,8 @@ impl Deformer<'_> {
         for &joint in &joints {
             let up: Vec<usize> = std::iter::successors(Some(joint), |&n| self.parents[n]).collect();
             for &n in up.iter().rev() {
-                if !index.contains_key(&n) {
-                    index.insert(n, order.len());
+                if let std::collections::hash_map::Entry::Vacant(slot) = index.entry(n) {
+                    slot.insert(order.len());
                     order.push(n);
                 }
             }
