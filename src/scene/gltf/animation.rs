@@ -1,5 +1,5 @@
-//! glTF animation: the translation, rotation and weights channels of nodes, read and sampled, and the
-//! tracks of the meshes and cameras below the animated nodes.
+//! glTF animation: the translation, rotation and weights channels of nodes, read and sampled,
+//! and the tracks of the meshes and cameras below the animated nodes.
 
 use super::error;
 use super::morphs::MorphWeights;
