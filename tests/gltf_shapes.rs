@@ -136,3 +136,142 @@ fn the_pose_of_a_frame_holds_its_joints_and_weights() {
         assert_eq!(scene.meshes[0].positions, positions, "{glb}");
     }
 }
+
+/// `name` (a GLB) with `patch` applied to its JSON, written into `dir`.
+fn patched_glb(dir: &Path, name: &str, patch: impl FnOnce(&mut serde_json::Value)) -> PathBuf {
+    let bytes = fs::read(gltf_dir().join(name)).unwrap();
+    let chunk = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+    let json_end = 20 + chunk(12);
+    let mut doc: serde_json::Value = serde_json::from_slice(&bytes[20..json_end]).unwrap();
+    patch(&mut doc);
+    let mut json = doc.to_string().into_bytes();
+    json.resize(json.len().next_multiple_of(4), b' ');
+    let rest = &bytes[json_end..];
+    let mut glb = bytes[..8].to_vec();
+    glb.extend(((12 + 8 + json.len() + rest.len()) as u32).to_le_bytes());
+    glb.extend((json.len() as u32).to_le_bytes());
+    glb.extend(b"JSON");
+    glb.extend(json);
+    glb.extend(rest);
+    let path = dir.join(name);
+    fs::write(&path, glb).unwrap();
+    path
+}
+
+/// A skinned mesh that a second skinned node and an unskinned node place too: each skinned node
+/// poses a copy of its own at the identity (the node's transform ignored), the same as the file's
+/// own; the unskinned node places the rest mesh by its transform, unmoved by the animation.
+#[test]
+fn each_skinned_node_poses_its_own_copy_of_a_shared_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let shared = patched_glb(dir.path(), "bend.glb", |doc| {
+        let nodes = doc["nodes"].as_array_mut().unwrap();
+        nodes.push(serde_json::json!({"mesh": 0, "skin": 0, "translation": [5.0, 0.0, 0.0]}));
+        nodes.push(serde_json::json!({"mesh": 0, "translation": [0.0, 4.0, 0.0]}));
+        let roots = doc["scenes"][0]["nodes"].as_array_mut().unwrap();
+        roots.extend([serde_json::json!(6), serde_json::json!(7)]);
+    });
+    let mut alone = Scene::load(&gltf_dir().join("bend.glb")).unwrap();
+    let mut scene = Scene::load(&shared).unwrap();
+    let rest = scene.meshes[0].positions.clone();
+    for frame in [1.0, 12.0, 17.5] {
+        alone.set_frame(frame);
+        scene.set_frame(frame);
+        let [file, second, unskinned] = &scene.instances[..] else {
+            panic!("{} instances", scene.instances.len());
+        };
+        assert_eq!(unskinned.mesh, 0);
+        assert_eq!(scene.meshes[0].positions, rest, "the unskinned copy moved");
+        assert_eq!(unskinned.transform.translation.y, 4.0);
+        assert_ne!(file.mesh, second.mesh);
+        for skinned in [file, second] {
+            assert_eq!(skinned.transform, Default::default());
+            assert_eq!(
+                scene.meshes[skinned.mesh],
+                alone.meshes[alone.instances[0].mesh]
+            );
+            assert_ne!(scene.meshes[skinned.mesh].positions, rest);
+        }
+    }
+}
+
+/// Weights without animation (a node's, else the mesh's) morph the mesh once, at load: to the
+/// very positions the animated file has at the frame where its keys hold those weights (Blender
+/// frame 12: Bump 1, Wave 0.5).
+#[test]
+fn static_weights_morph_the_mesh_once_at_load() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut animated = Scene::load(&gltf_dir().join("shapes.glb")).unwrap();
+    animated.set_frame(12.0);
+    let keyed = &animated.meshes[animated.instances[0].mesh];
+    for (name, on_node) in [("the node's", true), ("the mesh's", false)] {
+        let still = patched_glb(dir.path(), "shapes.glb", |doc| {
+            doc.as_object_mut().unwrap().remove("animations");
+            let owner = if on_node {
+                &mut doc["nodes"][0]
+            } else {
+                &mut doc["meshes"][0]
+            };
+            owner["weights"] = serde_json::json!([1.0, 0.5]);
+        });
+        let still = Scene::load(&still).unwrap();
+        assert!(still.animation.is_empty(), "{name}");
+        assert_eq!(still.meshes.len(), 1, "{name}");
+        assert_eq!(still.meshes[0].positions, keyed.positions, "{name}");
+        assert_eq!(
+            still.meshes[0].parsed_positions, keyed.parsed_positions,
+            "{name}"
+        );
+    }
+}
+
+/// Skins and morph weights that do not fit their meshes are errors naming the glTF path, with a
+/// non-zero exit.
+#[test]
+fn skins_and_weights_that_do_not_fit_are_errors_naming_the_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let accessor_count = |doc: &mut serde_json::Value, index: &serde_json::Value, count: u64| {
+        doc["accessors"][index.as_u64().unwrap() as usize]["count"] = count.into();
+    };
+    let cases: [(&str, Box<dyn FnOnce(&mut serde_json::Value)>, &str); 4] = [
+        (
+            "bend.glb",
+            Box::new(|doc| doc["skins"][0]["joints"] = serde_json::json!([2])),
+            "meshes[0].primitives[0].attributes: meshes[0].primitives[0] weighs joint 2, beyond \
+             the 1 joints of skins[0], and nodes[3] ('Tube') skins it",
+        ),
+        (
+            "bend.glb",
+            Box::new(move |doc| {
+                let ibm = doc["skins"][0]["inverseBindMatrices"].clone();
+                accessor_count(doc, &ibm, 2);
+            }),
+            "skins[0].inverseBindMatrices: has 2 matrices for 3 joints",
+        ),
+        (
+            "shapes.glb",
+            Box::new(move |doc| {
+                let output = doc["animations"][0]["samplers"][0]["output"].clone();
+                accessor_count(doc, &output, 5);
+            }),
+            "animations[0].channels[0].sampler.output: has 5 values for 24 key times of 2 morph \
+             targets",
+        ),
+        (
+            "shapes.glb",
+            Box::new(|doc| {
+                doc.as_object_mut().unwrap().remove("animations");
+                doc["nodes"][0]["weights"] = serde_json::json!([1.0]);
+            }),
+            "nodes[0] ('Sheet').weights: has 1 weights for 2 morph targets",
+        ),
+    ];
+    for (name, patch, message) in cases {
+        let glb = patched_glb(d, name, patch);
+        let out = quatrace(d, &["render", glb.to_str().unwrap(), "-q", "-o", "x.exr"]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{message}");
+        assert!(stderr.contains(message), "{message}: {stderr}");
+    }
+}
