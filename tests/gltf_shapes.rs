@@ -137,6 +137,9 @@ fn the_pose_of_a_frame_holds_its_joints_and_weights() {
     }
 }
 
+/// A change to a glTF document's JSON.
+type Patch = dyn FnOnce(&mut serde_json::Value);
+
 /// `name` (a GLB) with `patch` applied to its JSON, written into `dir`.
 fn patched_glb(dir: &Path, name: &str, patch: impl FnOnce(&mut serde_json::Value)) -> PathBuf {
     let bytes = fs::read(gltf_dir().join(name)).unwrap();
@@ -234,7 +237,7 @@ fn skins_and_weights_that_do_not_fit_are_errors_naming_the_path() {
     let accessor_count = |doc: &mut serde_json::Value, index: &serde_json::Value, count: u64| {
         doc["accessors"][index.as_u64().unwrap() as usize]["count"] = count.into();
     };
-    let cases: [(&str, Box<dyn FnOnce(&mut serde_json::Value)>, &str); 4] = [
+    let cases: [(&str, Box<Patch>, &str); 4] = [
         (
             "bend.glb",
             Box::new(|doc| doc["skins"][0]["joints"] = serde_json::json!([2])),
