@@ -278,3 +278,26 @@ fn skins_and_weights_that_do_not_fit_are_errors_naming_the_path() {
         assert!(stderr.contains(message), "{message}: {stderr}");
     }
 }
+
+/// A skinned, morphed sequence is the same bytes at any thread count, and `--frames` poses each
+/// frame as `--frame` does.
+#[test]
+fn posed_frames_are_the_same_bytes_at_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for glb in ["bend.glb", "shapes_sparse.glb"] {
+        let glb = gltf_dir().join(glb);
+        let glb = glb.to_str().unwrap();
+        let mut runs = Vec::new();
+        for threads in ["1", "2"] {
+            let args = ["render", glb, "-o", "s.exr", "--frames", "6..7", "--threads", threads];
+            quatrace_ok(d, &[&args[..], &SIZE[..], &["-q"]].concat());
+            runs.push(["s_0006.exr", "s_0007.exr"].map(|f| fs::read(d.join(f)).unwrap()));
+        }
+        assert!(runs[0] == runs[1], "{glb}: the thread counts differ");
+        let args = ["render", glb, "-o", "one.exr", "--frame", "7", "-q"];
+        quatrace_ok(d, &[&args[..], &SIZE[..]].concat());
+        let one = fs::read(d.join("one.exr")).unwrap();
+        assert_eq!(without_image_hash(one), without_image_hash(runs[0][1].clone()), "{glb}");
+    }
+}
