@@ -290,7 +290,16 @@ fn posed_frames_are_the_same_bytes_at_any_thread_count() {
         let glb = glb.to_str().unwrap();
         let mut runs = Vec::new();
         for threads in ["1", "2"] {
-            let args = ["render", glb, "-o", "s.exr", "--frames", "6..7", "--threads", threads];
+            let args = [
+                "render",
+                glb,
+                "-o",
+                "s.exr",
+                "--frames",
+                "6..7",
+                "--threads",
+                threads,
+            ];
             quatrace_ok(d, &[&args[..], &SIZE[..], &["-q"]].concat());
             runs.push(["s_0006.exr", "s_0007.exr"].map(|f| fs::read(d.join(f)).unwrap()));
         }
@@ -298,6 +307,10 @@ fn posed_frames_are_the_same_bytes_at_any_thread_count() {
         let args = ["render", glb, "-o", "one.exr", "--frame", "7", "-q"];
         quatrace_ok(d, &[&args[..], &SIZE[..]].concat());
         let one = fs::read(d.join("one.exr")).unwrap();
-        assert_eq!(without_image_hash(one), without_image_hash(runs[0][1].clone()), "{glb}");
+        assert_eq!(
+            without_image_hash(one),
+            without_image_hash(runs[0][1].clone()),
+            "{glb}"
+        );
     }
 }

@@ -157,7 +157,8 @@ pub(super) fn reserve_channel(
     let value = match channel.target().property() {
         Property::Translation => size_of::<DVec3>(),
         Property::Rotation => size_of::<Quaternion>(),
-        Property::MorphTargetWeights => size_of::<f64>(),
+        // Each weight, and (at most one a value) which keys hold ([`MorphWeights`]).
+        Property::MorphTargetWeights => MorphWeights::BYTES_PER_VALUE,
         _ => 0,
     };
     let sampler = channel.sampler();

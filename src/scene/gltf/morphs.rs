@@ -119,6 +119,16 @@ pub(super) struct MorphWeights {
 }
 
 impl MorphWeights {
+    /// What a channel takes for each of its values at most: the weight, and a key's [`Blend`]
+    /// (a key has one value for each morph target, one at least).
+    pub(super) const BYTES_PER_VALUE: usize =
+        std::mem::size_of::<f64>() + std::mem::size_of::<(f64, Blend)>();
+
+    /// What the channel takes.
+    pub(super) fn bytes(&self) -> u64 {
+        (self.values.len() * Self::BYTES_PER_VALUE) as u64
+    }
+
     /// The channel at `at` of the node `target`, keyed at `times` (checked): its values, one per
     /// morph target of the node's mesh at each key, finite.
     pub(super) fn read(

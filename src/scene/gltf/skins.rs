@@ -7,11 +7,13 @@ use super::animation::NodeChannels;
 use super::error;
 use super::morphs::{morphed, static_weights, MorphWeights, Target};
 use super::nodes::{local_placement, node_path, Placement};
+use crate::quat::Quaternion;
 use crate::scene::budget::mesh_bytes;
 use crate::scene::{positions_from_parsed, Instance, LoadBudget, Mesh, SceneError};
 use crate::transform::InstanceTransform;
 use glam::{DMat3, DMat4, DVec3, Vec3};
 use std::collections::HashMap;
+use std::mem::size_of;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -388,12 +390,16 @@ impl Deformer<'_> {
             let skeleton = (node.skin())
                 .map(|skin| self.skeleton(node, &skin, rest, budget))
                 .transpose()?;
-            let channel = self.channels.get(&n).and_then(|c| c.weights.clone());
+            let channel = self.channels.get(&n).and_then(|c| c.weights.as_ref());
             if skeleton.is_none() && channel.is_none() && node.weights().is_none() {
                 continue;
             }
+            if let Some(channel) = channel {
+                let what = "its copy of its weights channel";
+                budget.reserve(self.file, node_path(node), what, channel.bytes())?;
+            }
             let weights = match channel {
-                Some(channel) => Weights::Animated(channel),
+                Some(channel) => Weights::Animated(channel.clone()),
                 None => {
                     let mesh = node.mesh().expect("an instance's node has a mesh");
                     Weights::Static(static_weights(
@@ -451,7 +457,7 @@ impl Deformer<'_> {
         let source = &meshes[original];
         let (vertices, triangles) = (source.positions.len() as u64, source.triangles.len() as u64);
         let materials = std::mem::size_of_val(&source.surface.materials[..]) as u64;
-        let parsed = vertices * std::mem::size_of::<DVec3>() as u64;
+        let parsed = vertices * size_of::<DVec3>() as u64;
         let bytes = mesh_bytes(vertices, triangles) + parsed + materials;
         let what = format!("its own posed copy of meshes[{original}]");
         budget.reserve(self.file, node_path(node), &what, bytes)?;
@@ -496,17 +502,20 @@ impl Deformer<'_> {
                 }
             }
         }
+        // Each key's time and value, of the translations and rotations the copies keep.
         let sampled = |c: &NodeChannels| {
-            let t = c.translation.as_ref().map_or(0, |s| s.times.len() * 32);
-            let r = c.rotation.as_ref().map_or(0, |s| s.times.len() * 40);
+            let keys = |n: usize, value: usize| n * (size_of::<f64>() + value);
+            let t = (c.translation.as_ref()).map_or(0, |s| keys(s.times.len(), size_of::<DVec3>()));
+            let r =
+                (c.rotation.as_ref()).map_or(0, |s| keys(s.times.len(), size_of::<Quaternion>()));
             (t + r) as u64
         };
         let channel_bytes: u64 = (order.iter())
             .filter_map(|n| self.channels.get(n))
             .map(sampled)
             .sum();
-        let bytes = (order.len() * std::mem::size_of::<SkeletonNode>()
-            + joints.len() * 2 * std::mem::size_of::<(usize, DMat4)>()) as u64
+        let bytes = (order.len() * size_of::<SkeletonNode>()
+            + joints.len() * 2 * size_of::<(usize, DMat4)>()) as u64
             + channel_bytes;
         let what = format!(
             "its skeleton of {} nodes and {} joints",
@@ -571,7 +580,6 @@ impl Deformer<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::quat::Quaternion;
     use glam::DQuat;
 
     /// A vertex's influences: pairs of (joint, weight).
