@@ -349,8 +349,8 @@ impl Deformer<'_> {
     /// weights of its own or a weights channel, a mesh of its own (a copy when another instance
     /// places the same mesh, reserved first), posed by a [`Deformation`]. A skinned instance is
     /// placed at the identity (glTF: the skinned mesh node's transform is ignored, the joints
-    /// place its vertices in the world). Returns the deformations that the animation moves; the
-    /// others have posed their meshes.
+    /// place its vertices in the world). Every mesh is posed at frame 0; returns the deformations
+    /// that the animation moves.
     pub(super) fn deform(
         &self,
         meshes: &mut Vec<Mesh>,
@@ -419,10 +419,9 @@ impl Deformer<'_> {
                 self.copy(meshes, original, node, budget)?
             };
             let mut deformation = self.deformation(instance.mesh, rest, weights, skeleton);
+            deformation.set_frame(0.0, &mut meshes[instance.mesh]);
             if deformation.frames().is_some() {
                 animated.push(deformation);
-            } else {
-                deformation.set_frame(0.0, &mut meshes[instance.mesh]);
             }
         }
         Ok(animated)
