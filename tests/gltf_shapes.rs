@@ -228,8 +228,8 @@ fn static_weights_morph_the_mesh_once_at_load() {
     }
 }
 
-/// Skins and morph weights that do not fit their meshes are errors naming the glTF path, with a
-/// non-zero exit.
+/// Skins and morph weights that do not fit their meshes, or that could pose a vertex beyond the
+/// coordinates quatrace traces, are errors naming the glTF path, with a non-zero exit.
 #[test]
 fn skins_and_weights_that_do_not_fit_are_errors_naming_the_path() {
     let dir = tempfile::tempdir().unwrap();
@@ -237,7 +237,13 @@ fn skins_and_weights_that_do_not_fit_are_errors_naming_the_path() {
     let accessor_count = |doc: &mut serde_json::Value, index: &serde_json::Value, count: u64| {
         doc["accessors"][index.as_u64().unwrap() as usize]["count"] = count.into();
     };
-    let cases: [(&str, Box<Patch>, &str); 4] = [
+    let cases: [(&str, Box<Patch>, &str); 5] = [
+        (
+            "bend.glb",
+            Box::new(|doc| doc["nodes"][4]["translation"] = serde_json::json!([1e30, 0.0, 0.0])),
+            "nodes[3] ('Tube'): its posed vertices may reach 1.0000000150474662e30 from the \
+             origin, beyond 1e15",
+        ),
         (
             "bend.glb",
             Box::new(|doc| doc["skins"][0]["joints"] = serde_json::json!([2])),

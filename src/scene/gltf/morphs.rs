@@ -197,6 +197,15 @@ impl MorphWeights {
             .collect()
     }
 
+    /// Each target's largest weight in magnitude over the keys (which bounds it between them).
+    pub(super) fn largest(&self) -> Vec<f64> {
+        (0..self.targets)
+            .map(|k| {
+                (self.values[k..].iter().step_by(self.targets)).fold(0.0, |m, w| w.abs().max(m))
+            })
+            .collect()
+    }
+
     /// The channel's first and last key times.
     pub(super) fn times(&self) -> (f64, f64) {
         let times = &self.keys.times;

@@ -9,7 +9,7 @@ use super::morphs::{morphed, static_weights, MorphWeights, Target};
 use super::nodes::{local_placement, node_path, Placement};
 use crate::quat::Quaternion;
 use crate::scene::budget::mesh_bytes;
-use crate::scene::{positions_from_parsed, Instance, LoadBudget, Mesh, SceneError};
+use crate::scene::{positions_from_parsed, Instance, LoadBudget, Mesh, SceneError, MAX_COORDINATE};
 use crate::transform::InstanceTransform;
 use glam::{DMat3, DMat4, DVec3, Vec3};
 use std::collections::HashMap;
@@ -134,6 +134,21 @@ struct SkeletonNode {
 }
 
 impl SkeletonNode {
+    /// Bounds on its local matrix at any time: the norm of its linear part (its scale's largest,
+    /// rotations being unit; a matrix's Frobenius norm) and the length of its translation (the
+    /// largest of its keys', which bounds their interpolations).
+    fn local_bounds(&self) -> (f64, f64) {
+        match &self.local {
+            Local::Matrix(m) => (linear_norm(m), m.w_axis.truncate().length()),
+            Local::Trs(trs) => {
+                let keys = self.channels.iter().filter_map(|c| c.translation.as_ref());
+                let keyed = keys.flat_map(|s| &s.values).map(|t| t.length());
+                let translation = keyed.fold(trs.translation.length(), f64::max);
+                (trs.scale.abs().max_element(), translation)
+            }
+        }
+    }
+
     /// Its local matrix at `time` seconds: `T·R·S` of its translation, rotation and scale, each
     /// its channel's value where it is animated (glTF 2.0, 3.5.3 and 3.11).
     fn local_at(&self, time: f64) -> DMat4 {
@@ -176,6 +191,28 @@ struct Skeleton {
 }
 
 impl Skeleton {
+    /// Bounds on each joint matrix at any time: the norm of its linear part and the length of its
+    /// translation, composed as the matrices are (`‖A·B‖ ≤ ‖A‖·‖B‖`, `|t| ≤ |t_A| + ‖A‖·|t_B|`).
+    fn joint_bounds(&self) -> Vec<(f64, f64)> {
+        let mut world: Vec<(f64, f64)> = Vec::with_capacity(self.nodes.len());
+        for node in &self.nodes {
+            let (a, t) = node.local_bounds();
+            world.push(node.parent.map_or((a, t), |p| {
+                let (pa, pt) = world[p];
+                (pa * a, pt + pa * t)
+            }));
+        }
+        (self.joints.iter())
+            .map(|(node, inverse_bind)| {
+                let (a, t) = world[*node];
+                (
+                    a * linear_norm(inverse_bind),
+                    t + a * inverse_bind.w_axis.truncate().length(),
+                )
+            })
+            .collect()
+    }
+
     /// The joint matrices at `time`: `Jᵢ = World(jointᵢ)·InverseBindᵢ`, each node's world matrix
     /// its parent's times its local one.
     fn joint_matrices(&self, time: f64) -> Vec<DMat4> {
@@ -222,6 +259,45 @@ pub struct Deformation {
 }
 
 impl Deformation {
+    /// Checks that no pose puts a vertex beyond [`MAX_COORDINATE`] (of the origin, for a skinned
+    /// mesh, else of its node), from bounds on every pose: `|p| ≤ |base| + Σₖ |wₖ|·|Δₖ|` with each
+    /// weight's largest, `|v'| ≤ Σᵢ |wᵢ|·(‖Aᵢ‖·|p| + |tᵢ|)` with each joint matrix's bounds. An
+    /// error names `at`.
+    fn check_reach(&self, file: &Path, at: &str) -> Result<(), SceneError> {
+        let weights = match &self.weights {
+            Weights::Static(weights) => weights.iter().map(|w| w.abs()).collect(),
+            Weights::Animated(channel) => channel.largest(),
+        };
+        let joints = (self.skeleton.as_ref()).map_or(Vec::new(), Skeleton::joint_bounds);
+        let rest = &*self.rest;
+        let reach = |v: usize| {
+            let length = |d: &[Vec3]| d.get(v).map_or(0.0, |d| d.as_dvec3().length());
+            let targets = rest.targets.iter().zip(&weights);
+            let p = targets.fold(rest.positions[v].as_dvec3().length(), |p, (target, w)| {
+                p + w * length(&target.positions)
+            });
+            if joints.is_empty() {
+                return p;
+            }
+            let slots = v * rest.influences.per_vertex..(v + 1) * rest.influences.per_vertex;
+            let influences = rest.influences.joints[slots.clone()]
+                .iter()
+                .zip(&rest.influences.weights[slots]);
+            influences.fold(0.0, |reach, (&j, &w)| {
+                let (a, t) = joints[usize::from(j)];
+                reach + f64::from(w.abs()) * (a * p + t)
+            })
+        };
+        let farthest = (0..rest.positions.len()).map(reach).fold(0.0, f64::max);
+        if farthest <= MAX_COORDINATE {
+            return Ok(());
+        }
+        let message = format!(
+            "its posed vertices may reach {farthest:e} from the origin, beyond {MAX_COORDINATE:e}"
+        );
+        Err(error(file, at, message))
+    }
+
     /// Poses `mesh` (its [`Deformation::mesh`]) at `frame`, unless it is posed so already.
     pub fn set_frame(&mut self, frame: f64, mesh: &mut Mesh) {
         let pose = self.pose_at(frame / self.fps);
@@ -302,6 +378,12 @@ impl Deformation {
     }
 }
 
+/// The Frobenius norm of a matrix's 3 × 3 linear part (which bounds how much it lengthens).
+fn linear_norm(m: &DMat4) -> f64 {
+    let axes = [m.x_axis, m.y_axis, m.z_axis].map(|a| a.truncate().length_squared());
+    axes.iter().sum::<f64>().sqrt()
+}
+
 /// A vertex's blended joint matrix `Σᵢ wᵢ·Jᵢ` over its influences (`joints` by skin joint).
 fn blended_matrix(influences: &Influences, vertex: usize, joints: &[DMat4]) -> DMat4 {
     let slots = vertex * influences.per_vertex..(vertex + 1) * influences.per_vertex;
@@ -369,8 +451,10 @@ impl Deformer<'_> {
             };
             let weights = static_weights(self.file, None, &mesh, rest.targets.len())?;
             if weights.iter().any(|&w| w != 0.0) {
-                self.deformation(mesh.index(), rest, Weights::Static(weights), None)
-                    .set_frame(0.0, &mut meshes[mesh.index()]);
+                let mut deformation =
+                    self.deformation(mesh.index(), rest, Weights::Static(weights), None);
+                deformation.check_reach(self.file, &format!("meshes[{}].weights", mesh.index()))?;
+                deformation.set_frame(0.0, &mut meshes[mesh.index()]);
             }
         }
         for (instance, &n) in instances.iter_mut().zip(instance_nodes) {
@@ -419,6 +503,7 @@ impl Deformer<'_> {
                 self.copy(meshes, original, node, budget)?
             };
             let mut deformation = self.deformation(instance.mesh, rest, weights, skeleton);
+            deformation.check_reach(self.file, &node_path(node))?;
             deformation.set_frame(0.0, &mut meshes[instance.mesh]);
             if deformation.frames().is_some() {
                 animated.push(deformation);
@@ -684,7 +769,7 @@ mod tests {
     }
 
     #[test]
-    fn joints_compose_down_the_tree_with_their_inverse_binds() {
+    fn joints_compose_down_the_tree_with_their_inverse_binds_within_their_bounds() {
         let trs = |t: DVec3, angle: f64| {
             Local::Trs(Placement {
                 translation: t,
@@ -712,5 +797,15 @@ mod tests {
         };
         let expected = root * child * DMat4::from_translation(-DVec3::Y);
         assert!(joint.abs_diff_eq(expected, 1e-15), "{joint} vs {expected}");
+        // The bounds on every pose hold this one: |J·p| ≤ ‖A‖·|p| + |t|.
+        let [(a, t)] = skeleton.joint_bounds()[..] else {
+            panic!()
+        };
+        for p in [DVec3::X, DVec3::Y, DVec3::Z, DVec3::new(-3.0, 0.5, 2.0)] {
+            assert!(
+                joint.transform_point3(p).length() <= a * p.length() + t,
+                "{p}"
+            );
+        }
     }
 }
