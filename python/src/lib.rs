@@ -258,8 +258,11 @@ impl PyScene {
             rasterize: method == Method::Rasterize,
         };
         let scene = self.posed(frame, spp, channels, paths)?;
-        // The cached BVH is of the instances as loaded: a frame that moves them needs its own.
-        let moved = frame.is_some() && !scene.animation.instances.is_empty();
+        // The cached BVH is of the instances and meshes as loaded: a frame that moves them (or
+        // poses a skinned or morphed mesh) needs its own.
+        let animation = &scene.animation;
+        let moved = frame.is_some()
+            && !(animation.instances.is_empty() && animation.deformations.is_empty());
         let scene = scene.as_ref();
         let window = Tile::full(scene.camera.width, scene.camera.height);
         let progress = indicatif::ProgressBar::hidden();
