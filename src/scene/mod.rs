@@ -533,10 +533,14 @@ impl Scene {
                 (transform.scale, transform.inner) = (shape.scale, Some(shape.inner));
             }
         }
+        for deformation in &mut self.animation.deformations {
+            deformation.set_frame(frame, &mut self.meshes[deformation.mesh]);
+        }
     }
 
-    /// What [`Scene::set_frame`] changes, exactly (`f64`s printed to round-trip): the camera and
-    /// the animated instances' poses. Two frames with the same pose make the same image.
+    /// What [`Scene::set_frame`] changes, exactly (`f64`s printed to round-trip): the camera, the
+    /// animated instances' poses and the deformed meshes' (their morph target weights and joint
+    /// matrices). Two frames with the same pose make the same image.
     pub fn pose(&self) -> String {
         let c = &self.camera;
         let mut pose = format!(
@@ -550,6 +554,9 @@ impl Scene {
                 pose += &format!(" {:?} {:?}", t.scale, inner);
             }
             pose += "\n";
+        }
+        for deformation in &self.animation.deformations {
+            pose += &format!("mesh {} = {:?}\n", deformation.mesh, deformation.pose());
         }
         pose
     }

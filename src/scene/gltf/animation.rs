@@ -1,7 +1,8 @@
-//! glTF animation: the translation, rotation and scale channels of nodes, read and sampled, and
-//! the tracks of the meshes and cameras below the animated nodes.
+//! glTF animation: the translation, rotation, scale and weights channels of nodes, read and
+//! sampled, and the tracks of the meshes and cameras below the animated nodes.
 
 use super::error;
+use super::morphs::MorphWeights;
 use super::nodes::{local_pose, node_path, Pose, SMALLEST_SCALE};
 use crate::quat::Quaternion;
 use crate::scene::budget::bytes_of;
@@ -10,8 +11,10 @@ use glam::DVec3;
 use std::collections::HashMap;
 use std::path::Path;
 
-/// A node's animated translation, rotation or scale: key times in seconds and values, LINEAR (lerp,
-/// slerp) or STEP, and the channel it is read from (`animations[a].channels[c]`).
+/// A node's animated translation, rotation, scale or morph target weights: key times in seconds
+/// and values, LINEAR (lerp, slerp) or STEP, and the channel it is read from
+/// (`animations[a].channels[c]`).
+#[derive(Clone, Debug, PartialEq)]
 pub(super) struct Sampler<T> {
     pub(super) channel: String,
     pub(super) times: Vec<f64>,
@@ -37,11 +40,13 @@ impl<T: Copy> Sampler<T> {
 }
 
 /// The animated parts of one node.
-#[derive(Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub(super) struct NodeChannels {
     pub(super) translation: Option<Sampler<DVec3>>,
     pub(super) rotation: Option<Sampler<Quaternion>>,
     pub(super) scale: Option<Sampler<DVec3>>,
+    /// The weights of its mesh's morph targets ([`MorphWeights`]).
+    pub(super) weights: Option<MorphWeights>,
 }
 
 /// An accessor's `VEC3` values in `f64`.
@@ -49,9 +54,9 @@ fn vectors(values: impl Iterator<Item = [f32; 3]>) -> Vec<DVec3> {
     values.map(|v| DVec3::from(v.map(f64::from))).collect()
 }
 
-/// Every node's translation, rotation and scale channels, by node index (weights channels, scale
-/// channels with a zero key and CUBICSPLINE interpolation are warned about and left out), and the
-/// bytes reserved for them
+/// Every node's translation, rotation, scale and morph target weights channels, by node index
+/// (scale channels with a zero key and CUBICSPLINE interpolation are warned about and left out),
+/// and the bytes reserved for them
 /// (each channel's key times and values, before they are read).
 pub(super) fn channels(
     file: &Path,
@@ -157,10 +162,11 @@ pub(super) fn channels(
                         step,
                     });
                 }
-                ReadOutputs::MorphTargetWeights(_) => warnings.push(format!(
-                    "{}: {at}: morph target weights are not animated; this channel is left out",
-                    file.display()
-                )),
+                ReadOutputs::MorphTargetWeights(values) => {
+                    let target = channel.target().node();
+                    let weights = MorphWeights::read(file, &at, &target, times, step, values)?;
+                    node.weights = Some(weights);
+                }
             }
         }
     }
@@ -168,7 +174,8 @@ pub(super) fn channels(
 }
 
 /// Reserves what reading `channel` (at `at`) takes, from its accessors' counts: its key times
-/// and, for a translation, a rotation or a scale, its values. Returns the bytes reserved.
+/// and, for a translation, a rotation, a scale or morph target weights, its values. Returns the
+/// bytes reserved.
 pub(super) fn reserve_channel(
     file: &Path,
     at: &str,
@@ -180,7 +187,8 @@ pub(super) fn reserve_channel(
     let value = match channel.target().property() {
         Property::Translation | Property::Scale => size_of::<DVec3>(),
         Property::Rotation => size_of::<Quaternion>(),
-        _ => 0,
+        // Each weight, and (at most one a value) which keys hold ([`MorphWeights`]).
+        Property::MorphTargetWeights => MorphWeights::BYTES_PER_VALUE,
     };
     let sampler = channel.sampler();
     let (keys, values) = (sampler.input().count(), sampler.output().count());

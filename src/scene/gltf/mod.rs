@@ -9,7 +9,9 @@ mod cameras;
 mod document;
 mod materials;
 mod meshes;
+mod morphs;
 mod nodes;
+mod skins;
 
 use accessors::{check_accessors, undeclared_quantization};
 use animation::{channels, Animator, Tracked};
@@ -19,6 +21,8 @@ use document::{check_indices, parse, unknown_extensions};
 use materials::{base_color_textures, material};
 use meshes::mesh;
 use nodes::Walk;
+use skins::Deformer;
+pub use skins::{Deformation, Pose};
 
 use super::budget::mesh_bytes;
 use super::Lighting;
@@ -165,7 +169,7 @@ fn read(
         .zip(&textures)
         .map(|(m, texture)| material(&m, texture))
         .collect();
-    let meshes = (document.meshes())
+    let (mut meshes, rests): (Vec<Mesh>, Vec<_>) = (document.meshes())
         .map(|m| {
             mesh(
                 path,
@@ -177,7 +181,9 @@ fn read(
                 budget,
             )
         })
-        .collect::<Result<Vec<_>, _>>()?;
+        .collect::<Result<Vec<_>, _>>()?
+        .into_iter()
+        .unzip();
     let (channels, channel_bytes) =
         channels(path, &document, &buffers.bytes, &mut warnings, budget)?;
     let mut walk = Walk::new(path, root.nodes.len(), &meshes, budget);
@@ -187,7 +193,7 @@ fn read(
     walk.walk(&document, scene.iter().flat_map(|s| s.nodes()))?;
     let Walk {
         parents,
-        instances,
+        mut instances,
         instance_nodes,
         cameras,
         lights,
@@ -211,10 +217,29 @@ fn read(
     };
     let mut animation = Animation::default();
     for (i, &node) in instance_nodes.iter().enumerate() {
+        // A skinned mesh's node does not place it (its joints do).
+        if animator.nodes[node].skin().is_some() {
+            continue;
+        }
         if let Some(track) = animator.track(node, Tracked::Instance, budget)? {
             animation.instances.push((i, track));
         }
     }
+    let deformer = Deformer {
+        file: path,
+        document: &document,
+        nodes: document.nodes().collect(),
+        buffers: &buffers.bytes,
+        rests: rests
+            .into_iter()
+            .map(|r| r.map(std::sync::Arc::new))
+            .collect(),
+        parents: &animator.parents,
+        channels: &channels,
+        fps: options.fps(),
+    };
+    animation.deformations =
+        deformer.deform(&mut meshes, &mut instances, &instance_nodes, budget)?;
     for warning in unknown_extensions(root)
         .into_iter()
         .chain(undeclared_quantization(root))

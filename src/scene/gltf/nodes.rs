@@ -8,7 +8,7 @@ use crate::quat::Quaternion;
 use crate::scene::Light;
 use crate::scene::{Instance, LoadBudget, Mesh, SceneError, MAX_COORDINATE};
 use crate::transform::InstanceTransform;
-use glam::{DMat3, DQuat, DVec3, Vec3};
+use glam::{DMat3, DMat4, DQuat, DVec3, Vec3};
 use std::mem::size_of;
 use std::path::Path;
 
@@ -62,6 +62,11 @@ pub(super) struct Affine {
 }
 
 impl Affine {
+    /// The map as a 4×4 matrix (column-major, the last row `0 0 0 1`).
+    pub(super) fn matrix(&self) -> DMat4 {
+        DMat4::from_mat3_translation(self.linear, self.translation)
+    }
+
     /// `self ∘ child`: `(L L_c, L T_c + T)`.
     fn then(&self, child: &Affine) -> Affine {
         Affine {
