@@ -7,8 +7,8 @@ use gltf::json;
 use std::ops::Range;
 use std::path::Path;
 
-/// The buffers' bytes, and how many of them were read from files (reserved until they are
-/// dropped, at the end of loading).
+/// The buffers' bytes, and how many of them were read from files or decoded (reserved until they
+/// are dropped, at the end of loading).
 pub(super) struct Buffers {
     pub(super) bytes: Vec<Vec<u8>>,
     pub(super) read: u64,
@@ -79,13 +79,17 @@ pub(super) fn buffers(
     Ok(out)
 }
 
-/// Whether each buffer view is named by an accessor or an image (the others are never read).
+/// Whether each buffer view is named by an accessor, an image or a Draco primitive (the others are
+/// never read).
 pub(super) fn named_views(root: &json::Root) -> Vec<bool> {
     let mut named = vec![false; root.buffer_views.len()];
     let accessors = root.accessors.iter().filter_map(|a| a.buffer_view);
     let images = root.images.iter().filter_map(|i| i.buffer_view);
     for view in accessors.chain(images) {
         named[view.value()] = true;
+    }
+    for view in super::compression::draco_views(root) {
+        named[view] = true;
     }
     named
 }

@@ -200,7 +200,13 @@ pub(super) fn check_indices(path: &Path, root: &json::Root) -> Result<(), SceneE
 }
 
 /// Extensions read.
-pub(super) const SUPPORTED_EXTENSIONS: [&str; 1] = ["KHR_lights_punctual"];
+pub(super) const SUPPORTED_EXTENSIONS: &[&str] = &[
+    "KHR_lights_punctual",
+    "EXT_meshopt_compression",
+    "KHR_draco_mesh_compression",
+    "KHR_texture_transform",
+    "KHR_materials_emissive_strength",
+];
 
 /// A warning for each optional extension the file uses that quatrace does not read.
 pub(super) fn unknown_extensions(root: &json::Root) -> Vec<String> {

@@ -6,6 +6,7 @@ mod accessors;
 mod animation;
 mod buffers;
 mod cameras;
+mod compression;
 mod document;
 mod materials;
 mod meshes;
@@ -13,7 +14,6 @@ mod nodes;
 
 use accessors::check_accessors;
 use animation::{channels, Animator};
-use buffers::buffers;
 use cameras::choose_camera;
 use document::{check_indices, parse, unknown_extensions};
 use materials::{base_color_textures, material};
@@ -96,14 +96,13 @@ pub fn load(
         parse(path, &bytes)?
     };
     check_indices(path, &root)?;
-    let mut root = gltf::Document::from_json(root)
-        .map_err(|e| error(path, "file", format!("not a valid glTF 2.0 document: {e}")))?
-        .into_json();
-    let base = path.parent().unwrap_or(Path::new("."));
+    let (mut root, base) = (root, path.parent().unwrap_or(Path::new(".")));
     let mut inputs = vec![InputFile::new(path, "the scene (glTF)")];
-    let buffers = buffers(path, &mut root, base, blob, &mut inputs, budget)?;
-    // Validated above: only the buffer views' offsets have moved, to where their bytes now are.
-    let document = gltf::Document::from_json_without_validation(root);
+    let buffers =
+        compression::decompressed_buffers(path, &mut root, base, blob, &mut inputs, budget)?;
+    // Validated once its compressed geometry is decoded into plain buffers and accessors.
+    let document = gltf::Document::from_json(root)
+        .map_err(|e| error(path, "file", format!("not a valid glTF 2.0 document: {e}")))?;
     let root = document.as_json();
     check_accessors(path, root)?;
     let mut warnings = Vec::new();
