@@ -1,0 +1,208 @@
+//! Compressed glTF geometry, made by the real tools from the Blender-made test files
+//! (`tests/gltf/make_compressed.sh`: gltfpack for `EXT_meshopt_compression`, gltf-pipeline for
+//! `KHR_draco_mesh_compression`), against the uncompressed originals.
+//!
+//! **Lossless (meshopt without quantization or filters, `-noq`).** The vertex and index codecs
+//! are exact, so the decoded triangles are the original ones: the same multiset of world-space
+//! triangles, bit for bit (gltfpack reorders vertices and triangles, so their order is not
+//! compared).
+//!
+//! **Lossy (Draco's quantization, `b` bits).** Draco quantizes each attribute over its range `L`,
+//! the largest of its per-axis extents (`q = ⌊(v − min)·(2ᵇ − 1)/L + ½⌋`, decoded as
+//! `min + q·L/(2ᵇ − 1)`), so every coordinate is off by at most `δ = L/(2ᵇ − 1)/2`, plus the
+//! rounding of the f32 arithmetic (a few ulps of the coordinate): each original vertex has a
+//! decoded one within `δ` on every axis, and each decoded one an original one. Every surface point
+//! (a convex combination of its triangle's corners) then moves by at most `e = δ√3`; where the
+//! surface is locally flat at that scale (not at a silhouette), the plane moves by at most `e`
+//! along its normal `n`, so a ray of unit direction `d` meets it at most `e / |n·d|` further or
+//! nearer, and the planar depth (the ray parameter times `d·N_view ≤ 1`) changes by at most
+//! `e / |n·d|`, taking the smaller `|n·d|` of the two renders. Draco reorders vertices and
+//! triangles, so depth maps are compared, not triangle ids.
+
+mod common;
+use common::*;
+use glam::DVec3;
+use quatrace::scene::Scene;
+use std::path::{Path, PathBuf};
+
+fn gltf_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gltf")
+}
+
+fn load(name: &str) -> Scene {
+    Scene::load(&gltf_dir().join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+/// Mesh `m`'s triangles, each starting at its smallest corner (its winding kept), as the bits
+/// of their coordinates, sorted.
+fn triangles(scene: &Scene, m: usize) -> Vec<[[u32; 3]; 3]> {
+    let mesh = &scene.meshes[m];
+    let mut out: Vec<[[u32; 3]; 3]> = (mesh.triangles.iter())
+        .map(|t| {
+            let corners = t.map(|v| mesh.positions[v as usize].to_array().map(f32::to_bits));
+            let first = (0..3).min_by_key(|&k| corners[k]).unwrap();
+            [0, 1, 2].map(|k| corners[(first + k) % 3])
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+/// gltfpack keeps the torus's node (it is animated) but bakes the cube's static one into its
+/// vertices (in f32, which rounds), so the torus (mesh 1 of both) is the one compared there.
+#[test]
+fn meshopt_without_quantization_decodes_the_very_triangles_of_the_original() {
+    for (original, compressed, m) in [
+        ("single.gltf", "single_meshopt_noq.glb", 0),
+        ("hierarchy.glb", "hierarchy_meshopt_noq.glb", 1),
+    ] {
+        let (a, b) = (
+            triangles(&load(original), m),
+            triangles(&load(compressed), m),
+        );
+        assert!(a.len() > 500);
+        assert!(a == b, "{compressed}: its {} triangles differ", b.len());
+    }
+}
+
+/// The largest per-axis extent of `positions` (Draco's quantization range).
+fn range(positions: &[glam::Vec3]) -> f64 {
+    let (lo, hi) = positions.iter().fold(
+        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+        |(lo, hi), p| (lo.min(p.as_dvec3()), hi.max(p.as_dvec3())),
+    );
+    (hi - lo).max_element()
+}
+
+/// The largest, over `from`, of the per-axis (Chebyshev) distance to the nearest of `to`.
+fn farthest_nearest(from: &[glam::Vec3], to: &[glam::Vec3]) -> f64 {
+    let chebyshev =
+        |a: glam::Vec3, b: glam::Vec3| (a.as_dvec3() - b.as_dvec3()).abs().max_element();
+    (from.iter())
+        .map(|&p| {
+            to.iter()
+                .map(|&q| chebyshev(p, q))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The per-axis error bound `δ = L/(2ᵇ − 1)/2` of `b`-bit quantization over range `L`, plus four
+/// f32 ulps of the largest coordinate (the decoder's arithmetic).
+fn quantization_bound(positions: &[glam::Vec3], bits: u32) -> f64 {
+    let largest = positions
+        .iter()
+        .map(|p| p.abs().max_element())
+        .fold(0.0, f32::max);
+    range(positions) / f64::from((1u32 << bits) - 1) / 2.0 + 4.0 * f64::from(f32::EPSILON * largest)
+}
+
+#[test]
+fn draco_vertices_lie_within_the_quantization_bound_of_the_originals() {
+    for (stem, bits) in [("draco", 11), ("draco_p16", 16)] {
+        for original in ["single.gltf", "hierarchy.glb"] {
+            let name = format!("{}_{stem}.glb", original.split('.').next().unwrap());
+            let (a, b) = (load(original), load(&name));
+            assert_eq!(a.meshes.len(), b.meshes.len());
+            let mut worst = 0.0f64;
+            for (mesh, decoded) in a.meshes.iter().zip(&b.meshes) {
+                let bound = quantization_bound(&mesh.positions, bits);
+                let off = farthest_nearest(&mesh.positions, &decoded.positions);
+                let back = farthest_nearest(&decoded.positions, &mesh.positions);
+                assert!(
+                    off <= bound && back <= bound,
+                    "{name}: {off}, {back} > δ = {bound}"
+                );
+                assert_eq!(mesh.triangles.len(), decoded.triangles.len(), "{name}");
+                worst = worst.max(off / bound);
+            }
+            // The bound is met with little room (the cube's corners, on the grid, are exact).
+            assert!(
+                worst > 0.5,
+                "{name}: at most {worst} δ off: not {bits}-bit quantized?"
+            );
+        }
+    }
+}
+
+/// `file` rendered at 160 × 120 by its own camera: its EXR.
+fn render(file: &str) -> Exr {
+    let out = std::env::temp_dir().join(format!(
+        "quatrace-compressed-{}-{file}.exr",
+        std::process::id()
+    ));
+    let file = gltf_dir().join(file);
+    let args = [
+        "render",
+        file.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ];
+    quatrace_ok(
+        &gltf_dir(),
+        &[&args[..], &["--width", "160", "--height", "120", "-q"]].concat(),
+    );
+    let exr = read_exr(&out);
+    std::fs::remove_file(&out).unwrap();
+    exr
+}
+
+/// Whether pixel `k` and its 8 neighbours all hit something in `z`.
+fn inside(z: &[f32], width: usize, k: usize) -> bool {
+    let (i, j) = ((k % width) as isize, (k / width) as isize);
+    let height = (z.len() / width) as isize;
+    (-1..=1).all(|dj| {
+        (-1..=1).all(|di| {
+            let (x, y) = (i + di, j + dj);
+            x >= 0
+                && y >= 0
+                && x < width as isize
+                && y < height
+                && z[(y * width as isize + x) as usize].is_finite()
+        })
+    })
+}
+
+#[test]
+fn draco_depths_agree_with_the_originals_within_the_quantization_bound() {
+    let original = render("single.gltf");
+    let scene = load("single.gltf");
+    let camera = scene.camera.with_resolution(160, 120);
+    let e = quantization_bound(&scene.meshes[0].positions, 11) * 3f64.sqrt();
+    let decoded = render("single_draco.glb");
+    let (za, zb) = (original.channel("Z"), decoded.channel("Z"));
+    let normal = |exr: &Exr, k: usize| {
+        DVec3::new(
+            exr.channel("N.X")[k].into(),
+            exr.channel("N.Y")[k].into(),
+            exr.channel("N.Z")[k].into(),
+        )
+    };
+    let (mut compared, mut worst) = (0, 0.0f64);
+    for k in (0..za.len()).filter(|&k| inside(za, 160, k) && inside(zb, 160, k)) {
+        let d = camera
+            .pixel_ray_direction((k % 160) as u32, (k / 160) as u32)
+            .normalize();
+        let cos = normal(&original, k)
+            .dot(d)
+            .abs()
+            .min(normal(&decoded, k).dot(d).abs());
+        let difference = (f64::from(za[k]) - f64::from(zb[k])).abs();
+        assert!(
+            difference <= e / cos,
+            "pixel {k}: |ΔZ| = {difference} > e/|n·d| = {}",
+            e / cos
+        );
+        compared += 1;
+        worst = worst.max(difference * cos / e);
+    }
+    assert!(compared > 2000, "only {compared} pixels inside the sphere");
+    // The depths do differ (the file is quantized), by a good part of the bound.
+    assert!(worst > 0.05, "the largest |ΔZ|·|n·d|/e is {worst}");
+}
+
+#[test]
+fn meshopt_without_quantization_renders_the_same_depths() {
+    let (a, b) = (render("single.gltf"), render("single_meshopt_noq.glb"));
+    assert_eq!(a.channel("Z"), b.channel("Z"));
+}
