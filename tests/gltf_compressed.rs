@@ -3,9 +3,9 @@
 //! `KHR_draco_mesh_compression`), against the uncompressed originals.
 //!
 //! **Lossless (meshopt without quantization or filters, `-noq`).** The vertex and index codecs
-//! are exact, so the decoded triangles are the original ones: the same multiset of world-space
-//! triangles, bit for bit (gltfpack reorders vertices and triangles, so their order is not
-//! compared).
+//! are exact, so the decoded triangles are the original ones: the same multiset of triangles, bit
+//! for bit (gltfpack reorders vertices and triangles, so their order is not compared, and writes
+//! −0 as +0), and the same depth map.
 //!
 //! **Lossy (Draco's quantization, `b` bits).** Draco quantizes each attribute over its range `L`,
 //! the largest of its per-axis extents (`q = ⌊(v − min)·(2ᵇ − 1)/L + ½⌋`, decoded as
@@ -34,12 +34,16 @@ fn load(name: &str) -> Scene {
 }
 
 /// Mesh `m`'s triangles, each starting at its smallest corner (its winding kept), as the bits
-/// of their coordinates, sorted.
+/// of their coordinates (−0 as +0: gltfpack writes it so), sorted.
 fn triangles(scene: &Scene, m: usize) -> Vec<[[u32; 3]; 3]> {
     let mesh = &scene.meshes[m];
     let mut out: Vec<[[u32; 3]; 3]> = (mesh.triangles.iter())
         .map(|t| {
-            let corners = t.map(|v| mesh.positions[v as usize].to_array().map(f32::to_bits));
+            let corners = t.map(|v| {
+                mesh.positions[v as usize]
+                    .to_array()
+                    .map(|c| (c + 0.0).to_bits())
+            });
             let first = (0..3).min_by_key(|&k| corners[k]).unwrap();
             [0, 1, 2].map(|k| corners[(first + k) % 3])
         })
