@@ -406,13 +406,22 @@ fn decode_draco_stream(
     limits.max_decoded_bytes = bytes;
     let mut buffer = draco_core::DecoderBuffer::new(stream).with_limits(limits);
     let mut mesh = draco_core::Mesh::new();
+    let held = format!("held to its accessors' {points} points and {faces} triangles");
     (draco_core::MeshDecoder::new().decode(&mut buffer, &mut mesh)).map_err(|e| {
-        let message = format!(
-            "cannot decode the Draco stream (held to its accessors' {points} points and {faces} \
-             triangles): {e}"
-        );
-        error(path, at, message)
+        error(
+            path,
+            at,
+            format!("cannot decode the Draco stream ({held}): {e}"),
+        )
     })?;
+    // The decoder holds meshes to the faces and bytes, not the points.
+    if mesh.num_points() as u64 > points {
+        let message = format!(
+            "the Draco stream decodes {} points ({held})",
+            mesh.num_points()
+        );
+        return Err(error(path, at, message));
+    }
     Ok(mesh)
 }
 
@@ -556,4 +565,160 @@ fn add_decoded_primitive(
     let file = (root.meshes[m].primitives[p].indices).map(|i| i.value());
     let index = add(root, corners * 4, indices, file);
     root.meshes[m].primitives[p].indices = Some(index);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The BIN chunk of a GLB (its second chunk).
+    fn bin_chunk(glb: &[u8]) -> &[u8] {
+        let word = |at: usize| u32::from_le_bytes(glb[at..at + 4].try_into().unwrap()) as usize;
+        let json = word(12);
+        let bin = 20 + json;
+        &glb[bin + 8..bin + 8 + word(bin)]
+    }
+
+    /// gltf-pipeline's Draco stream of the Blender sphere (its buffer view 0: 2245 bytes at 0).
+    fn sphere_stream() -> Vec<u8> {
+        let glb = include_bytes!("../../../tests/gltf/single_draco.glb");
+        bin_chunk(glb)[..2245].to_vec()
+    }
+
+    /// The sphere's attributes as its accessors give them (POSITION 0, NORMAL 1, TEXCOORD_0 2).
+    fn sphere_attributes() -> Vec<DracoAttribute> {
+        use json::mesh::Semantic as S;
+        let attribute = |semantic, unique_id, components: u8| DracoAttribute {
+            semantic: Checked::Valid(semantic),
+            accessor: 0,
+            unique_id,
+            data_type: draco_core::DataType::Float32,
+            components,
+            element: 4 * components as usize,
+        };
+        vec![
+            attribute(S::Positions, 0, 3),
+            attribute(S::Normals, 1, 3),
+            attribute(S::TexCoords(0), 2, 2),
+        ]
+    }
+
+    /// Decodes `stream` as the sphere's, to its counts (1104 points, 528 triangles).
+    fn decode_sphere(stream: &[u8]) -> Result<Vec<u8>, SceneError> {
+        let path = Path::new("sphere.glb");
+        let mesh = decode_draco_stream(path, "at", stream, 1104, 528, 1 << 20)?;
+        decoded_bytes(path, "at", &mesh, &sphere_attributes())
+    }
+
+    #[test]
+    fn the_sphere_decodes_to_its_counts_and_a_fewer_allowed_is_an_error() {
+        let bytes = decode_sphere(&sphere_stream()).unwrap();
+        assert_eq!(bytes.len(), 1104 * (12 + 12 + 8) + 528 * 12);
+        let path = Path::new("sphere.glb");
+        let message = decode_draco_stream(path, "here", &sphere_stream(), 1000, 528, 1 << 20)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            message.contains("here") && message.contains("1000 points"),
+            "{message}"
+        );
+    }
+
+    /// A meshopt view of `count` elements of `stride` bytes in `mode` with `filter`.
+    fn meshopt_view(mode: &str, filter: &str, count: usize, stride: usize) -> MeshoptView {
+        MeshoptView {
+            buffer: 0,
+            byte_offset: 0,
+            byte_length: 0,
+            byte_stride: stride,
+            count,
+            mode: mode.into(),
+            filter: filter.into(),
+        }
+    }
+
+    fn parent(length: usize, stride: Option<usize>) -> json::buffer::View {
+        json::buffer::View {
+            buffer: json::Index::new(1),
+            byte_length: USize64(length as u64),
+            byte_offset: None,
+            byte_stride: stride.map(json::buffer::Stride),
+            name: None,
+            target: None,
+            extensions: None,
+            extras: Default::default(),
+        }
+    }
+
+    #[test]
+    fn a_meshopt_view_not_as_long_as_its_stream_says_is_an_error_naming_it() {
+        let stream = meshopt_view("ATTRIBUTES", "NONE", 4, 12);
+        let path = Path::new("f.glb");
+        let message = decode_view(path, 3, &parent(40, Some(12)), &stream, &[], &mut [0; 40])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.contains("bufferViews[3]") && message.contains("byteLength 40"),
+            "{message}"
+        );
+        let bad = meshopt_view("VERTICES", "NONE", 4, 12);
+        let message = decode_view(path, 3, &parent(48, Some(12)), &bad, &[], &mut [0; 48])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.contains("EXT_meshopt_compression.mode"),
+            "{message}"
+        );
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(400))]
+
+        /// Random bytes are an error or some decoded values, never a panic, for every mode and
+        /// filter.
+        #[test]
+        fn random_meshopt_streams_never_panic(
+            bytes in proptest::collection::vec(any::<u8>(), 0..600),
+            choice in 0usize..6,
+            count in 1usize..40,
+        ) {
+            let (mode, filter, stride, count) = [
+                ("ATTRIBUTES", "NONE", 12, count),
+                ("ATTRIBUTES", "OCTAHEDRAL", 4, count),
+                ("ATTRIBUTES", "QUATERNION", 8, count),
+                ("ATTRIBUTES", "EXPONENTIAL", 12, count),
+                ("TRIANGLES", "NONE", 2, count * 3),
+                ("INDICES", "NONE", 4, count),
+            ][choice];
+            let mut bytes = bytes;
+            if let Some(first) = bytes.first_mut() {
+                // The right header half the time, so that the body is read.
+                if count % 2 == 0 {
+                    *first = if mode == "ATTRIBUTES" { 0xa0 } else { *first & 0xf1 | 0xe0 };
+                }
+            }
+            let stream = meshopt_view(mode, filter, count, stride);
+            let mut target = vec![0; count * stride];
+            let _ = decode_view(Path::new("f.glb"), 0, &parent(count * stride, None), &stream, &bytes, &mut target);
+        }
+
+        /// The sphere's stream with bytes changed, or cut short, is an error or a mesh, never a
+        /// panic; and random bytes too.
+        #[test]
+        fn corrupted_draco_streams_never_panic(
+            changes in proptest::collection::vec((0usize..2245, any::<u8>()), 1..8),
+            cut in 0usize..2300,
+            random in proptest::collection::vec(any::<u8>(), 0..300),
+        ) {
+            let mut stream = sphere_stream();
+            for (at, byte) in changes {
+                stream[at] = byte;
+            }
+            stream.truncate(cut);
+            let _ = decode_sphere(&stream);
+            let _ = decode_sphere(&random);
+        }
+    }
 }
