@@ -294,9 +294,7 @@ fn bad_gltf_files_are_clear_errors_naming_the_gltf_path() {
         ),
         (
             "required extension",
-            Box::new(|d| {
-                d["extensionsRequired"] = serde_json::json!(["KHR_draco_mesh_compression"])
-            }),
+            Box::new(|d| d["extensionsRequired"] = serde_json::json!(["EXT_texture_webp"])),
             "extensionsRequired[0]",
         ),
         (

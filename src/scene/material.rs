@@ -185,6 +185,12 @@ fn check_size(width: u64, height: u64) -> Result<(), String> {
     Ok(())
 }
 
+/// Whether every component of a colour (or factor) is a finite, non-negative number, as an MTL
+/// colour and a glTF factor must be: a negative or infinite one makes negative or infinite pixels.
+pub(crate) fn is_colour(components: &[f32]) -> bool {
+    components.iter().all(|c| c.is_finite() && *c >= 0.0)
+}
+
 /// An error unless decoding `width × height` texels, `samples` bytes of decoded samples and then
 /// the linear texels, takes at most `max_bytes`.
 fn check_memory(width: u64, height: u64, samples: u64, max_bytes: u64) -> Result<(), String> {

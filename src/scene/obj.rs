@@ -194,7 +194,7 @@ fn material(
 ) -> Material {
     let defaults = Material::default();
     let context = format!("{}: mesh '{name}': material '{}'", obj.display(), m.name);
-    let colour = |v: &[f32; 3]| v.iter().all(|c| c.is_finite() && *c >= 0.0);
+    let colour = |v: &[f32; 3]| super::material::is_colour(v);
     let diffuse_texture = m.diffuse_texture.as_ref().and_then(|file| {
         let texture_path = obj.parent().unwrap_or(Path::new(".")).join(file);
         let loaded = textures

@@ -1,7 +1,7 @@
 //! glTF meshes: primitives triangulated, their attributes read, and what they take reserved.
 
 use super::error;
-use super::materials::{base_color, BaseColorTexture};
+use super::materials::{base_color, stored_uv, BaseColorTexture};
 use crate::scene::budget::mesh_bytes;
 use crate::scene::{LoadBudget, Material, Mesh, SceneError, MAX_COORDINATE};
 use glam::{Vec2, Vec3};
@@ -201,7 +201,7 @@ pub(super) fn primitive_uvs<'a, F: Clone + Fn(gltf::Buffer<'a>) -> Option<&'a [u
         }
         return Ok(None);
     };
-    let uvs: Vec<Vec2> = uvs.into_f32().map(|[u, v]| Vec2::new(u, 1.0 - v)).collect();
+    let uvs: Vec<Vec2> = uvs.into_f32().map(|uv| stored_uv(texture, uv)).collect();
     if let Some(bad) = uvs.iter().find(|uv| !uv.is_finite()) {
         return Err(error(
             path,

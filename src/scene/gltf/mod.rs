@@ -109,8 +109,8 @@ pub fn load(
     let textures = base_color_textures(path, root, &buffers.bytes, base, &mut inputs, budget)?;
     let materials: Vec<Material> = (document.materials())
         .zip(&textures)
-        .map(|(m, texture)| material(&m, texture))
-        .collect();
+        .map(|(m, texture)| material(path, &m, texture))
+        .collect::<Result<_, _>>()?;
     let meshes = (document.meshes())
         .map(|m| {
             mesh(
