@@ -167,13 +167,12 @@ fn inside(z: &[f32], width: usize, k: usize) -> bool {
     })
 }
 
-#[test]
-fn draco_depths_agree_with_the_originals_within_the_quantization_bound() {
-    let original = render("single.gltf");
-    let scene = load("single.gltf");
-    let camera = scene.camera.with_resolution(160, 120);
-    let e = quantization_bound(&scene.meshes[0].positions, 11) * 3f64.sqrt();
-    let decoded = render("single_draco.glb");
+/// Asserts that `compressed` renders depths within `e / |n·d|` of `original`'s at every pixel
+/// whose 3 × 3 neighbourhood hits in both renders (not at a silhouette), with `n` the normal
+/// of either render and `d` the unit ray direction; returns the largest `|ΔZ|·|n·d| / e`.
+fn assert_depths_within(original: &str, compressed: &str, e: f64) -> f64 {
+    let camera = load(original).camera.with_resolution(160, 120);
+    let (original, decoded) = (render(original), render(compressed));
     let (za, zb) = (original.channel("Z"), decoded.channel("Z"));
     let normal = |exr: &Exr, k: usize| {
         DVec3::new(
@@ -194,19 +193,156 @@ fn draco_depths_agree_with_the_originals_within_the_quantization_bound() {
         let difference = (f64::from(za[k]) - f64::from(zb[k])).abs();
         assert!(
             difference <= e / cos,
-            "pixel {k}: |ΔZ| = {difference} > e/|n·d| = {}",
+            "{compressed}: pixel {k}: |ΔZ| = {difference} > e/|n·d| = {}",
             e / cos
         );
         compared += 1;
         worst = worst.max(difference * cos / e);
     }
-    assert!(compared > 2000, "only {compared} pixels inside the sphere");
+    assert!(
+        compared > 2000,
+        "{compressed}: only {compared} pixels inside"
+    );
+    worst
+}
+
+#[test]
+fn draco_depths_agree_with_the_originals_within_the_quantization_bound() {
+    let scene = load("single.gltf");
+    let e = quantization_bound(&scene.meshes[0].positions, 11) * 3f64.sqrt();
+    let worst = assert_depths_within("single.gltf", "single_draco.glb", e);
     // The depths do differ (the file is quantized), by a good part of the bound.
     assert!(worst > 0.05, "the largest |ΔZ|·|n·d|/e is {worst}");
+}
+
+/// gltfpack's quantization (`-c`: 14-bit positions; `-cc` more compression, with filters): the
+/// integer positions `q` are placed by the node's scale `s` (`p ≈ t + s q`, `q` rounded), so each
+/// coordinate is off by at most `s/2`, and depths by at most `(s/2)√3 / |n·d|` as for Draco.
+/// Needs `KHR_mesh_quantization` (helper "audit"'s, in parallel): un-ignore once it is merged.
+#[test]
+#[ignore = "needs KHR_mesh_quantization (being added in parallel)"]
+fn quantized_meshopt_depths_agree_within_the_quantization_bound() {
+    for file in ["single_meshopt.glb", "single_meshopt_cc.glb"] {
+        let (json, _) = read_glb(file);
+        let s = json["nodes"][0]["scale"][0].as_f64().unwrap();
+        let e = (s / 2.0 + 4.0 * f64::from(f32::EPSILON)) * 3f64.sqrt();
+        let worst = assert_depths_within("single.gltf", file, e);
+        assert!(worst > 0.05, "{file}: the largest |ΔZ|·|n·d|/e is {worst}");
+    }
 }
 
 #[test]
 fn meshopt_without_quantization_renders_the_same_depths() {
     let (a, b) = (render("single.gltf"), render("single_meshopt_noq.glb"));
     assert_eq!(a.channel("Z"), b.channel("Z"));
+}
+
+/// A GLB's JSON and BIN chunks.
+fn read_glb(name: &str) -> (serde_json::Value, Vec<u8>) {
+    let glb = std::fs::read(gltf_dir().join(name)).unwrap();
+    let word = |at: usize| u32::from_le_bytes(glb[at..at + 4].try_into().unwrap()) as usize;
+    let json_end = 20 + word(12);
+    let json = serde_json::from_slice(&glb[20..json_end]).unwrap();
+    (
+        json,
+        glb[json_end + 8..json_end + 8 + word(json_end)].to_vec(),
+    )
+}
+
+/// `json` and `bin` as a GLB file in `dir`: its path.
+fn write_glb(dir: &Path, name: &str, json: &serde_json::Value, bin: &[u8]) -> PathBuf {
+    let pad = |mut bytes: Vec<u8>, with: u8| {
+        bytes.resize(bytes.len().div_ceil(4) * 4, with);
+        bytes
+    };
+    let (json, bin) = (
+        pad(serde_json::to_vec(json).unwrap(), b' '),
+        pad(bin.to_vec(), 0),
+    );
+    let mut glb = b"glTF".to_vec();
+    for word in [2, 28 + json.len() + bin.len(), json.len(), 0x4e4f534a] {
+        glb.extend((word as u32).to_le_bytes());
+    }
+    glb.extend(&json);
+    glb.extend((bin.len() as u32).to_le_bytes());
+    glb.extend(0x004e4942u32.to_le_bytes());
+    glb.extend(&bin);
+    let path = dir.join(name);
+    std::fs::write(&path, glb).unwrap();
+    path
+}
+
+/// `file` rendered with `extra` flags must fail, naming `at`: its message.
+fn refused(file: &Path, extra: &[&str], at: &str) -> String {
+    let args = [
+        "render",
+        file.to_str().unwrap(),
+        "-o",
+        "out.exr",
+        "--width",
+        "8",
+        "--height",
+        "6",
+    ];
+    let out = quatrace(file.parent().unwrap(), &[&args[..], extra].concat());
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(at) && !stderr.contains("panicked"),
+        "{at}: {stderr}"
+    );
+    stderr
+}
+
+#[test]
+fn damaged_or_hostile_compressed_files_are_errors_naming_the_gltf_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let (meshopt, meshopt_bin) = read_glb("single_meshopt_noq.glb");
+    // A fallback buffer claiming 1 TB is refused from the budget before it is allocated.
+    let mut doc = meshopt.clone();
+    doc["buffers"][1]["byteLength"] = serde_json::json!(1u64 << 40);
+    let file = write_glb(dir.path(), "huge.glb", &doc, &meshopt_bin);
+    let message = refused(&file, &["--memory-limit", "1"], "buffers[1].byteLength");
+    assert!(message.contains("EXT_meshopt_compression"), "{message}");
+    // A stream cut short (meshopt streams carry no checksum: damaged bytes decode to other
+    // values, but a stream that ends early is an error).
+    let mut doc = meshopt.clone();
+    doc["bufferViews"][0]["extensions"]["EXT_meshopt_compression"]["byteLength"] =
+        serde_json::json!(1000);
+    let file = write_glb(dir.path(), "cut.glb", &doc, &meshopt_bin);
+    refused(
+        &file,
+        &[],
+        "bufferViews[0].extensions.EXT_meshopt_compression",
+    );
+    // A count that the view's byteLength does not hold.
+    let mut doc = meshopt.clone();
+    doc["bufferViews"][0]["extensions"]["EXT_meshopt_compression"]["count"] =
+        serde_json::json!(2000);
+    let file = write_glb(dir.path(), "count.glb", &doc, &meshopt_bin);
+    refused(&file, &[], "bufferViews[0]");
+    let (draco, draco_bin) = read_glb("single_draco.glb");
+    let at = "meshes[0].primitives[0].extensions.KHR_draco_mesh_compression";
+    // An attribute id the stream does not have; a buffer view that does not exist; a damaged
+    // stream; accessors' counts smaller than the stream's.
+    let mut doc = draco.clone();
+    doc["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]["attributes"]
+        ["NORMAL"] = serde_json::json!(7);
+    let file = write_glb(dir.path(), "id.glb", &doc, &draco_bin);
+    refused(&file, &[], &format!("{at}.attributes.NORMAL"));
+    let mut doc = draco.clone();
+    doc["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]["bufferView"] =
+        serde_json::json!(9);
+    let file = write_glb(dir.path(), "view.glb", &doc, &draco_bin);
+    refused(&file, &[], &format!("{at}.bufferView"));
+    let mut bin = draco_bin.clone();
+    bin[40..400].fill(0x55);
+    let file = write_glb(dir.path(), "stream.glb", &draco, &bin);
+    refused(&file, &[], at);
+    let mut doc = draco.clone();
+    for a in 1..4 {
+        doc["accessors"][a]["count"] = serde_json::json!(100);
+    }
+    let file = write_glb(dir.path(), "counts.glb", &doc, &draco_bin);
+    refused(&file, &[], at);
 }
