@@ -103,7 +103,7 @@ fn quantization_bound(positions: &[glam::Vec3], bits: u32) -> f64 {
 
 #[test]
 fn draco_vertices_lie_within_the_quantization_bound_of_the_originals() {
-    for (stem, bits) in [("draco", 11), ("draco_p16", 16)] {
+    for (stem, bits) in [("draco", 11), ("draco_p16", 16), ("draco_sequential", 11)] {
         for original in ["single.gltf", "hierarchy.glb"] {
             let name = format!("{}_{stem}.glb", original.split('.').next().unwrap());
             let (a, b) = (load(original), load(&name));

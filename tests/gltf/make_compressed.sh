@@ -21,9 +21,11 @@ for input in single.gltf hierarchy.glb; do
   "$bin/gltfpack" -i "$input" -o "${stem}_meshopt_cc.glb" -cc
 done
 # Draco: gltf-pipeline's default quantization (positions 11 bits, normals 8, texture coordinates
-# 10), and 16-bit positions.
+# 10) and compression level (7: EdgeBreaker), 16-bit positions, and level 0 (speed 10: sequential
+# connectivity).
 for input in single.gltf hierarchy.glb; do
   stem="${input%.*}"
   "$bin/gltf-pipeline" -i "$input" -o "${stem}_draco.glb" -d
   "$bin/gltf-pipeline" -i "$input" -o "${stem}_draco_p16.glb" -d --draco.quantizePositionBits 16
+  "$bin/gltf-pipeline" -i "$input" -o "${stem}_draco_sequential.glb" -d --draco.compressionLevel 0
 done

@@ -4,7 +4,8 @@
 //! checked codec: modes ATTRIBUTES, TRIANGLES and INDICES, filters NONE, OCTAHEDRAL, QUATERNION
 //! and EXPONENTIAL) and `KHR_draco_mesh_compression` primitives (by draco-core: EdgeBreaker,
 //! standard and valence, and sequential connectivity; quantized and octahedral attributes).
-//! What a decode produces is reserved from the load budget before it is decoded.
+//! What a decode produces is reserved from the load budget before it is decoded. A meshopt view
+//! whose buffer holds its uncompressed data (a fallback given a `uri`) is read from it as it is.
 
 use super::buffers::{buffers, check_views, named_views, view_range, Buffers};
 use super::error;
