@@ -69,6 +69,19 @@ fn meshopt_without_quantization_decodes_the_very_triangles_of_the_original() {
     }
 }
 
+/// Streams in a buffer file beside the scene are read with the views that name them (only those
+/// are read from a buffer file): the same triangles as from the GLB.
+#[test]
+fn streams_in_a_buffer_file_decode_as_in_a_glb() {
+    for (separate, glb) in [
+        ("single_meshopt_noq_separate.gltf", "single_meshopt_noq.glb"),
+        ("single_draco_separate.gltf", "single_draco.glb"),
+    ] {
+        let (a, b) = (triangles(&load(separate), 0), triangles(&load(glb), 0));
+        assert!(a.len() > 500 && a == b, "{separate}");
+    }
+}
+
 /// The largest per-axis extent of `positions` (Draco's quantization range).
 fn range(positions: &[glam::Vec3]) -> f64 {
     let (lo, hi) = positions.iter().fold(

@@ -29,3 +29,6 @@ for input in single.gltf hierarchy.glb; do
   "$bin/gltf-pipeline" -i "$input" -o "${stem}_draco_p16.glb" -d --draco.quantizePositionBits 16
   "$bin/gltf-pipeline" -i "$input" -o "${stem}_draco_sequential.glb" -d --draco.compressionLevel 0
 done
+# The same as .gltf + .bin, whose streams are read from the buffer file.
+"$bin/gltfpack" -i single.gltf -o single_meshopt_noq_separate.gltf -c -noq
+"$bin/gltf-pipeline" -i single.gltf -o single_draco_separate.gltf -d -s

@@ -180,18 +180,32 @@ fn decode_meshopt(
         }
         let mut decoded = std::mem::take(&mut out.bytes[target]);
         let place = view_range(&root.buffer_views[v]);
-        let result = decode_view(
-            path,
-            v,
-            &root.buffer_views[v],
-            &stream,
-            &out.bytes[stream.buffer][source.start as usize..source.end as usize],
-            &mut decoded[place.start as usize..place.end as usize],
-        );
+        let at = format!("bufferViews[{v}].extensions.{MESHOPT}");
+        let result = stream_bytes(path, &at, &out.bytes[stream.buffer], source).and_then(|bytes| {
+            let place = &mut decoded[place.start as usize..place.end as usize];
+            decode_view(path, v, &root.buffer_views[v], &stream, bytes, place)
+        });
         out.bytes[target] = decoded;
         result?;
     }
     Ok(())
+}
+
+/// The bytes of a compressed stream, `range` of its buffer's `bytes` (read, and checked to lie
+/// in its buffer, with the views that name them).
+fn stream_bytes<'a>(
+    path: &Path,
+    at: &str,
+    bytes: &'a [u8],
+    range: std::ops::Range<u64>,
+) -> Result<&'a [u8], SceneError> {
+    (bytes.get(range.start as usize..range.end as usize)).ok_or_else(|| {
+        error(
+            path,
+            at,
+            "its stream lies outside the bytes read of its buffer",
+        )
+    })
 }
 
 /// Decodes view `v`'s `stream` (`source`) into `target`, its place in its buffer, after checking
@@ -320,7 +334,7 @@ fn decode_draco(
         budget.reserve(path, &at, what, claimed)?;
         let view = &root.buffer_views[draco.buffer_view];
         let range = view_range(view);
-        let stream = &out.bytes[view.buffer.value()][range.start as usize..range.end as usize];
+        let stream = stream_bytes(path, &at, &out.bytes[view.buffer.value()], range)?;
         let mesh = decode_draco_stream(path, &at, stream, points, corners / 3, claimed)?;
         let decoded = decoded_bytes(path, &at, &mesh, &attributes)?;
         budget.release(claimed - decoded.len() as u64);
