@@ -277,7 +277,14 @@ fn check_version(path: &Path, asset: &json::Asset) -> Result<(), SceneError> {
 }
 
 /// Extensions read.
-pub(super) const SUPPORTED_EXTENSIONS: [&str; 2] = ["KHR_lights_punctual", "KHR_mesh_quantization"];
+pub(super) const SUPPORTED_EXTENSIONS: &[&str] = &[
+    "KHR_lights_punctual",
+    "KHR_mesh_quantization",
+    "EXT_meshopt_compression",
+    "KHR_draco_mesh_compression",
+    "KHR_texture_transform",
+    "KHR_materials_emissive_strength",
+];
 
 /// A warning for each optional extension the file uses that quatrace does not read.
 pub(super) fn unknown_extensions(root: &json::Root) -> Vec<String> {

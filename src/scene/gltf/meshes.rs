@@ -3,7 +3,7 @@
 
 use super::accessors::read_floats;
 use super::error;
-use super::materials::{base_color, BaseColorTexture};
+use super::materials::{base_color, stored_uv, BaseColorTexture};
 use super::morphs::read_targets;
 use super::skins::{joint_sets, read_influences, Influences, Rest};
 use crate::scene::budget::mesh_bytes;
@@ -92,7 +92,15 @@ pub(super) fn mesh(
             (primitive.get(&gltf::Semantic::Normals)).map(|a| read_floats(&a, buffers));
         if let Some(rest) = &mut rest {
             let first = rest.influences.primitives.is_empty();
-            read_targets(path, &at, &primitive, buffers, count as usize, &mut rest.targets, first)?;
+            read_targets(
+                path,
+                &at,
+                &primitive,
+                buffers,
+                count as usize,
+                &mut rest.targets,
+                first,
+            )?;
             read_influences(path, &at, &reader, count as usize, &mut rest.influences)?;
             let normal = |i: usize| normals.as_ref().and_then(|n| n.get(i)).copied();
             (rest.normals)
@@ -256,7 +264,7 @@ pub(super) fn primitive_uvs(
         return Ok(None);
     };
     let uvs: Vec<Vec2> = (read_floats(&uvs, buffers).into_iter())
-        .map(|[u, v]| Vec2::new(u, 1.0 - v))
+        .map(|uv| stored_uv(texture, uv))
         .collect();
     if let Some(bad) = uvs.iter().find(|uv| !uv.is_finite()) {
         return Err(error(

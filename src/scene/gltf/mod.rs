@@ -6,6 +6,7 @@ mod accessors;
 mod animation;
 mod buffers;
 mod cameras;
+mod compression;
 mod document;
 mod materials;
 mod meshes;
@@ -15,7 +16,7 @@ mod skins;
 
 use accessors::{check_accessors, undeclared_quantization};
 use animation::{channels, Animator, Tracked};
-use buffers::{buffers, UriBase};
+use buffers::UriBase;
 use cameras::choose_camera;
 use document::{check_indices, parse, unknown_extensions};
 use materials::{base_color_textures, material};
@@ -146,29 +147,27 @@ fn read(
         parse(path, &bytes)?
     };
     check_indices(path, &root)?;
-    // The crate refuses any required extension it does not know itself (KHR_mesh_quantization);
-    // those left are quatrace's own (checked above), so the crate validates without them.
-    let required = std::mem::take(&mut root.extensions_required);
-    let mut root = gltf::Document::from_json(root)
-        .map_err(|e| error(path, "file", format!("not a valid glTF 2.0 document: {e}")))?
-        .into_json();
-    root.extensions_required = required;
     let base = UriBase {
         folder: path.parent().unwrap_or(Path::new(".")),
         allow_outside: options.allow_outside_uris,
     };
     let mut inputs = vec![InputFile::new(path, "the scene (glTF)")];
-    let buffers = buffers(path, &mut root, &base, blob, &mut inputs, budget)?;
-    // Validated above: only the buffer views' offsets have moved, to where their bytes now are.
-    let document = gltf::Document::from_json_without_validation(root);
+    let buffers =
+        compression::decompressed_buffers(path, &mut root, &base, blob, &mut inputs, budget)?;
+    // Validated once its compressed geometry is decoded into plain buffers and accessors. The
+    // crate refuses any required extension it does not know itself (KHR_mesh_quantization); those
+    // the file requires are quatrace's own (checked above), so the crate validates without them.
+    root.extensions_required.clear();
+    let document = gltf::Document::from_json(root)
+        .map_err(|e| error(path, "file", format!("not a valid glTF 2.0 document: {e}")))?;
     let root = document.as_json();
     check_accessors(path, root, &buffers.bytes)?;
     let mut warnings = Vec::new();
     let textures = base_color_textures(path, root, &buffers.bytes, &base, &mut inputs, budget)?;
     let materials: Vec<Material> = (document.materials())
         .zip(&textures)
-        .map(|(m, texture)| material(&m, texture))
-        .collect();
+        .map(|(m, texture)| material(path, &m, texture))
+        .collect::<Result<_, _>>()?;
     let (mut meshes, rests): (Vec<Mesh>, Vec<_>) = (document.meshes())
         .map(|m| {
             mesh(
@@ -201,7 +200,9 @@ fn read(
         ..
     } = walk;
     warnings.extend(walk_warnings);
-    if let Some(found) = (nothing_to_draw(root, &meshes, &instances)).filter(|_| purpose.must_draw()) {
+    if let Some(found) =
+        (nothing_to_draw(root, &meshes, &instances)).filter(|_| purpose.must_draw())
+    {
         return Err(error(
             path,
             "scenes",

@@ -2,8 +2,8 @@
 //! vertices, the weights that blend them (the mesh's, a node's, or a node's `weights` channel),
 //! and the morphed vertices `base + Σₖ wₖ·Δₖ` (docs/math.md, skinning and morph targets).
 
-use super::animation::Sampler;
 use super::accessors::read_floats;
+use super::animation::Sampler;
 use super::error;
 use crate::scene::SceneError;
 use glam::{DVec3, Vec3};
@@ -43,10 +43,12 @@ pub(super) fn read_targets(
         return Err(error(path, format!("{at}.targets"), message));
     }
     for (k, (source, target)) in read.zip(targets.iter_mut()).enumerate() {
-        let displacements = |a: Option<gltf::Accessor>| {
-            a.map(|a| read_floats::<3>(&a, buffers).into_iter())
-        };
-        let (positions, normals) = (displacements(source.positions()), displacements(source.normals()));
+        let displacements =
+            |a: Option<gltf::Accessor>| a.map(|a| read_floats::<3>(&a, buffers).into_iter());
+        let (positions, normals) = (
+            displacements(source.positions()),
+            displacements(source.normals()),
+        );
         let start = target.positions.len();
         append(
             path,

@@ -145,8 +145,10 @@ impl SkeletonNode {
                 let keyed = keys.flat_map(|s| &s.values).map(|t| t.length());
                 let translation = keyed.fold(trs.translation.length(), f64::max);
                 let scales = self.channels.iter().filter_map(|c| c.scale.as_ref());
-                let scale = (scales.flat_map(|s| &s.values).map(|s| s.abs().max_element()))
-                    .fold(trs.scale.abs().max_element(), f64::max);
+                let scale = (scales
+                    .flat_map(|s| &s.values)
+                    .map(|s| s.abs().max_element()))
+                .fold(trs.scale.abs().max_element(), f64::max);
                 (scale, translation)
             }
         }
@@ -175,13 +177,15 @@ impl SkeletonNode {
 
     /// Its channels' first and last key times of translation, rotation and scale.
     fn key_times(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
-        self.channels.iter().flat_map(|c| {
-            let t = c.translation.as_ref().map(|s| &s.times);
-            let r = c.rotation.as_ref().map(|s| &s.times);
-            let s = c.scale.as_ref().map(|s| &s.times);
-            t.into_iter().chain(r).chain(s)
-        })
-        .map(|times| (times[0], times[times.len() - 1]))
+        self.channels
+            .iter()
+            .flat_map(|c| {
+                let t = c.translation.as_ref().map(|s| &s.times);
+                let r = c.rotation.as_ref().map(|s| &s.times);
+                let s = c.scale.as_ref().map(|s| &s.times);
+                t.into_iter().chain(r).chain(s)
+            })
+            .map(|times| (times[0], times[times.len() - 1]))
     }
 }
 
