@@ -630,6 +630,29 @@ impl Accel {
             .par_iter()
             .map(|mesh| Blas::build(mesh, settings))
             .collect();
+        Self::over(scene, blases, settings)
+    }
+
+    /// [`Accel::build`] of `scene` at another frame, where only the meshes `changed` differ from
+    /// those `self` was built of (with the same `settings`): their BLASes are built again, the
+    /// others kept (a BLAS is a function of its mesh: the same bytes as a whole build), and the
+    /// TLAS built over the instances as they are now.
+    pub fn rebuild(self, scene: &Scene, settings: BuildSettings, changed: &[usize]) -> Self {
+        use rayon::prelude::*;
+        let blases: Vec<Blas> = (self.blases.into_par_iter().enumerate())
+            .map(|(m, blas)| {
+                if changed.contains(&m) {
+                    Blas::build(&scene.meshes[m], settings)
+                } else {
+                    blas
+                }
+            })
+            .collect();
+        Self::over(scene, blases, settings)
+    }
+
+    /// The structure of `blases` (one per mesh of `scene`) and the TLAS over its instances.
+    fn over(scene: &Scene, blases: Vec<Blas>, settings: BuildSettings) -> Self {
         let instances = scene
             .instances
             .iter()

@@ -285,14 +285,26 @@ fn skins_and_weights_that_do_not_fit_are_errors_naming_the_path() {
     }
 }
 
-/// A skinned, morphed sequence is the same bytes at any thread count, and `--frames` poses each
-/// frame as `--frame` does.
+/// A skinned, morphed sequence is the same bytes at any thread count, and `--frames` (which
+/// rebuilds only the posed meshes' BLASes from frame to frame) makes each frame's pixels as
+/// `--frame` does: also with a still mesh beside the posed ones (`shared.glb`: the skinned mesh
+/// placed unskinned too) and with only instances moving (`hierarchy.glb`).
 #[test]
 fn posed_frames_are_the_same_bytes_at_any_thread_count() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    for glb in ["bend.glb", "shapes_sparse.glb"] {
-        let glb = gltf_dir().join(glb);
+    let shared = patched_glb(d, "bend.glb", |doc| {
+        doc["nodes"]
+            .as_array_mut()
+            .unwrap()
+            .push(serde_json::json!({"mesh": 0}));
+        doc["scenes"][0]["nodes"]
+            .as_array_mut()
+            .unwrap()
+            .push(serde_json::json!(6));
+    });
+    let scenes = ["bend.glb", "shapes_sparse.glb", "hierarchy.glb"].map(|g| gltf_dir().join(g));
+    for glb in scenes.iter().chain([&shared]) {
         let glb = glb.to_str().unwrap();
         let mut runs = Vec::new();
         for threads in ["1", "2"] {

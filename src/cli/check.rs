@@ -57,8 +57,8 @@ pub(super) fn run_check(args: &CheckArgs) -> Result<()> {
     // Only depths are compared: the lights and samples of colour would be wasted work.
     scene.lighting = Lighting::default();
     let depths = ChannelSet::of(&[Channel::A, Channel::Z]);
-    let ray = make_image(&scene, Method::RayTrace, &args.input, depths, None);
-    let raster = make_image(&scene, Method::Rasterize, &args.input, depths, None);
+    let ray = make_image(&scene, Method::RayTrace, &args.input, depths, None, None);
+    let raster = make_image(&scene, Method::Rasterize, &args.input, depths, None, None);
     let comparison = compare(&ray.film, &raster.film);
     let pass = comparison.passes(args.rel_tol, args.coverage_tol);
     println!("{}", comparison.report(args.rel_tol, args.coverage_tol));

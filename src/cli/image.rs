@@ -248,6 +248,8 @@ pub(super) struct Image {
     pub(super) build_ms: f64,
     pub(super) trace_ms: f64,
     pub(super) bvh_bytes: usize,
+    /// The ray tracer's structure, for the next frame to rebuild ([`make_image`]).
+    pub(super) accel: Option<Accel>,
 }
 
 pub(super) fn progress_bar(quiet: bool, what: &str) -> ProgressBar {
@@ -260,20 +262,29 @@ pub(super) fn progress_bar(quiet: bool, what: &str) -> ProgressBar {
     )
 }
 
-/// Makes the image of `channels` by `method`, of the pixels of `window` only if given.
+/// Makes the image of `channels` by `method`, of the pixels of `window` only if given; the ray
+/// tracer rebuilds `previous` (the structure of an earlier frame of the same scene) when given,
+/// building again only the BLASes of the meshes that the animation poses.
 pub(super) fn make_image(
     scene: &Scene,
     method: Method,
     input: &SceneArgs,
     channels: ChannelSet,
     window: Option<Tile>,
+    previous: Option<Accel>,
 ) -> Image {
     let quiet = input.quiet;
     match method {
         Method::RayTrace => {
             let start = Instant::now();
             let bvh = bvh_quality(input, scene);
-            let accel = Accel::build(scene, bvh.settings());
+            let accel = match previous {
+                Some(previous) => {
+                    let posed = scene.animation.posed_meshes();
+                    previous.rebuild(scene, bvh.settings(), &posed)
+                }
+                None => Accel::build(scene, bvh.settings()),
+            };
             let build_ms = milliseconds(start);
             for warning in accel.warnings(scene) {
                 eprintln!("warning: {warning}");
@@ -291,6 +302,7 @@ pub(super) fn make_image(
                 build_ms,
                 trace_ms: milliseconds(start),
                 bvh_bytes: accel.memory_bytes(),
+                accel: Some(accel),
             }
         }
         Method::Rasterize => {
@@ -307,6 +319,7 @@ pub(super) fn make_image(
                 build_ms: 0.0,
                 trace_ms: milliseconds(start),
                 bvh_bytes: 0,
+                accel: None,
             }
         }
     }
@@ -377,6 +390,7 @@ pub(super) fn run_image(args: &OutputArgs, method: Method) -> Result<()> {
         identity: ImageIdentity::of_inputs(&scene, args.input.scene.is_none())?,
         window: window.unwrap_or(Tile::full(width, height)),
         cropped: window.is_some(),
+        accel: Default::default(),
     };
     match args.frames {
         None => image.render_frame(&scene, &outputs),
@@ -420,6 +434,8 @@ pub(super) struct ImageJob<'a> {
     /// The pixels rendered: the whole image unless `cropped` (`--crop`, `--tile`).
     pub(super) window: Tile,
     pub(super) cropped: bool,
+    /// The last frame's ray-tracing structure, which the next frame rebuilds.
+    pub(super) accel: std::cell::RefCell<Option<Accel>>,
 }
 
 impl ImageJob<'_> {
@@ -489,7 +505,9 @@ impl ImageJob<'_> {
             return Ok(());
         }
         let window = self.cropped.then_some(self.window);
-        let image = make_image(scene, method, &args.input, self.computed, window);
+        let previous = self.accel.take();
+        let image = make_image(scene, method, &args.input, self.computed, window, previous);
+        self.accel.replace(image.accel);
         let film = image.film;
         let (width, height, covered_pixels) = (film.width, film.height, film.covered_pixels());
 

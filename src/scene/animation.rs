@@ -89,6 +89,11 @@ impl Animation {
         self.camera.is_none() && self.instances.is_empty() && self.deformations.is_empty()
     }
 
+    /// The meshes whose vertices the animation poses (by index), which change from frame to frame.
+    pub fn posed_meshes(&self) -> Vec<usize> {
+        self.deformations.iter().map(|d| d.mesh).collect()
+    }
+
     /// How many keys all the tracks have together.
     pub fn key_count(&self) -> usize {
         let instances = self.instances.iter().map(|(_, track)| track.key_count());
