@@ -47,8 +47,8 @@ pub(super) struct NodeChannels {
 }
 
 /// Every node's translation, rotation and morph target weights channels, by node index (scale
-/// channels and CUBICSPLINE interpolation are warned about and left out), and the bytes reserved for them
-/// (each channel's key times and values, before they are read).
+/// channels and CUBICSPLINE interpolation are warned about and left out), and the bytes reserved
+/// for them (each channel's key times and values, before they are read).
 pub(super) fn channels(
     file: &Path,
     document: &gltf::Document,
@@ -145,7 +145,8 @@ pub(super) fn channels(
 }
 
 /// Reserves what reading `channel` (at `at`) takes, from its accessors' counts: its key times
-/// and, for a translation, a rotation or morph target weights, its values. Returns the bytes reserved.
+/// and, for a translation, a rotation or morph target weights, its values. Returns the bytes
+/// reserved.
 pub(super) fn reserve_channel(
     file: &Path,
     at: &str,
