@@ -56,8 +56,7 @@ fn vectors(values: impl Iterator<Item = [f32; 3]>) -> Vec<DVec3> {
 
 /// Every node's translation, rotation, scale and morph target weights channels, by node index
 /// (scale channels with a zero key and CUBICSPLINE interpolation are warned about and left out),
-/// and the bytes reserved for them
-/// (each channel's key times and values, before they are read).
+/// and the bytes reserved for them (each channel's key times and values, before they are read).
 pub(super) fn channels(
     file: &Path,
     document: &gltf::Document,
