@@ -13,7 +13,7 @@ use crate::quat::Quaternion;
 use glam::{DMat3, DQuat, DVec3};
 
 /// Where an instance sits: `world_from_local(p) = T + q (S ⊙ (q_v (M p M) q_v*)) q*`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, PartialEq)]
 pub struct InstanceTransform {
     /// Translation `T`.
     pub translation: DVec3,
@@ -38,6 +38,23 @@ impl Default for InstanceTransform {
             mirror: None,
             inner: None,
         }
+    }
+}
+
+/// As derived, but naming `inner` only when there is one: a glTF scene's image hash is of its
+/// placements' text (`farm::hash_content`), which stays that of before for every TRS instance.
+impl std::fmt::Debug for InstanceTransform {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut fields = f.debug_struct("InstanceTransform");
+        fields
+            .field("translation", &self.translation)
+            .field("rotation", &self.rotation)
+            .field("scale", &self.scale)
+            .field("mirror", &self.mirror);
+        if let Some(inner) = &self.inner {
+            fields.field("inner", inner);
+        }
+        fields.finish()
     }
 }
 
@@ -398,6 +415,27 @@ mod tests {
                 assert!((f - e).abs() <= 1e-14 * e, "{found:?} {expected:?}");
             }
         }
+    }
+
+    /// A TRS instance prints as it did before the inner rotation (the image hashes of glTF
+    /// scenes are of this text); an affine one names its inner rotation.
+    #[test]
+    fn only_an_affine_instance_prints_its_inner_rotation() {
+        let rigid = InstanceTransform::default();
+        assert_eq!(
+            format!("{rigid:?}"),
+            format!(
+                "InstanceTransform {{ translation: {:?}, rotation: {:?}, scale: {:?}, mirror: None }}",
+                DVec3::ZERO,
+                Quaternion::IDENTITY,
+                DVec3::ONE
+            )
+        );
+        let affine = InstanceTransform {
+            inner: Some(Quaternion::IDENTITY),
+            ..rigid
+        };
+        assert!(format!("{affine:?}").ends_with(&format!("inner: {:?} }}", Quaternion::IDENTITY)));
     }
 
     /// An affine instance's normals are the inverse transpose and its covectors the transpose of
