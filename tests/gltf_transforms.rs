@@ -386,6 +386,19 @@ fn a_camera_under_a_stretched_parent_is_placed_with_a_warning() {
         "{ours} vs {expected}"
     );
     assert!(read_exr(&d.join("r.exr")).channel("A").contains(&1.0));
+    // float32 noise in the parent's scale is no scale dropped: no warning.
+    let mut noisy = nodes;
+    noisy[1]["scale"] = json!([1.0, 1.0000007, 0.9999997]);
+    write(
+        d,
+        "noisy.gltf",
+        &cube_gltf(noisy, json!([0, 1]), &[], json!({})),
+    );
+    let stderr = quatrace_ok(
+        d,
+        &[&["render", "noisy.gltf", "-o", "n.exr"], &SIZE[..]].concat(),
+    );
+    assert!(!stderr.contains("Eye"), "{stderr}");
 }
 
 /// Transforms that compose past the supported coordinates, and image sizes past the limits, are

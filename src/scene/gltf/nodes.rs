@@ -75,6 +75,10 @@ impl Affine {
 /// smallest scale); below it the node is singular and what it places is left out.
 pub(super) const SMALLEST_SCALE: f64 = 1e-12;
 
+/// How far from 1 a camera's singular values may be and count as `f32` rounding (8 ulps: the
+/// float32 noise in artists' scales, up to 7e-7, is within it) rather than a scale it drops.
+const CAMERA_SCALE_NOISE: f64 = 8.0 * f32::EPSILON as f64;
+
 /// A node's transform, local or world: a [`Placement`] as long as the quaternion composition
 /// carries the product, else an [`Affine`] map (exact for any product).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -149,8 +153,7 @@ impl Pose {
             Some(inner) => (instance.rotation * inner).normalized()?,
             None => instance.rotation,
         };
-        let dropped =
-            (instance.scale - DVec3::ONE).abs().max_element() > 4.0 * f64::from(f32::EPSILON);
+        let dropped = (instance.scale - DVec3::ONE).abs().max_element() > CAMERA_SCALE_NOISE;
         let rigid = Placement {
             translation: instance.translation,
             rotation,
