@@ -688,6 +688,36 @@ mod tests {
         );
     }
 
+    /// Unit normals through the OCTAHEDRAL filter (8 bits, 4-byte elements, as gltfpack `-cc`
+    /// writes them) and the vertex codec, then decoded by [`decode_view`]: each back as normalised
+    /// bytes within the filter's precision (a component within 1.5/127; measured: 1.32/127).
+    #[test]
+    fn octahedral_normals_come_back_within_their_precision() {
+        use meshoptimizer_rs::codec::{encode_filter_oct, encode_vertex_buffer, VertexEncoding};
+        let mut workspace = meshoptimizer_rs::Workspace::new(meshoptimizer_rs::Limits::default());
+        let normals: Vec<glam::Vec3> = (0..64)
+            .map(|k| {
+                let (a, b) = (k as f32 * 0.7, k as f32 * 0.31);
+                glam::Vec3::new(a.cos() * b.sin(), b.cos(), a.sin() * b.sin()).normalize()
+            })
+            .collect();
+        let data: Vec<f32> = normals.iter().flat_map(|n| [n.x, n.y, n.z, 0.0]).collect();
+        let filtered = encode_filter_oct(64, 4, 8, &data, &mut workspace).unwrap();
+        let version0 = VertexEncoding::new(0, 0).unwrap();
+        let stream = encode_vertex_buffer(&filtered, 64, 4, version0, &mut workspace).unwrap();
+        let mut decoded = vec![0; 256];
+        let view = meshopt_view("ATTRIBUTES", "OCTAHEDRAL", 64, 4);
+        let path = Path::new("f.glb");
+        decode_view(path, 0, &parent(256, Some(4)), &view, &stream, &mut decoded).unwrap();
+        for (n, bytes) in normals.iter().zip(decoded.chunks_exact(4)) {
+            let back = glam::Vec3::from_array([0, 1, 2].map(|i| f32::from(bytes[i] as i8) / 127.0));
+            assert!(
+                (back - *n).abs().max_element() <= 1.5 / 127.0,
+                "{n} came back {back}"
+            );
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(400))]
 
