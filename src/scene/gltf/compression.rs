@@ -27,8 +27,8 @@ const EMPTY_BUFFER: &str = "data:application/octet-stream;base64,";
 
 /// The file's buffers ([`buffers`]) with their compressed geometry decoded: each meshopt view's
 /// bytes decoded into its place in its fallback buffer (which holds none of its own), and each
-/// Draco primitive's attributes and indices pointed at new accessors over a new buffer of its
-/// decoded values. The extensions are then no longer required.
+/// Draco primitive's attributes and indices pointed at accessors over a new buffer of its decoded
+/// values. The extensions are then no longer required.
 pub(super) fn decompressed_buffers(
     path: &Path,
     root: &mut json::Root,
@@ -39,6 +39,7 @@ pub(super) fn decompressed_buffers(
 ) -> Result<Buffers, SceneError> {
     let fallbacks = empty_fallbacks(root);
     let compressed = point_views_at_their_streams(path, root, &fallbacks)?;
+    // The Draco streams' views checked to exist before reading the buffers names them.
     draco_primitives(path, root)?;
     let mut out = buffers(path, root, base, blob, inputs, budget)?;
     decode_meshopt(path, root, &mut out, &fallbacks, compressed, budget)?;
@@ -337,7 +338,7 @@ fn decode_draco(
         let stream = stream_bytes(path, &at, &out.bytes[view.buffer.value()], range)?;
         let mesh = decode_draco_stream(path, &at, stream, points, corners / 3, claimed)?;
         let decoded = decoded_bytes(path, &at, &mesh, &attributes)?;
-        budget.release(claimed - decoded.len() as u64);
+        budget.release(claimed.saturating_sub(decoded.len() as u64));
         out.read += decoded.len() as u64;
         add_decoded_primitive(root, m, p, &mesh, &attributes, decoded.len() as u64);
         // Buffer k's bytes are `out.bytes[k]`: the new buffer is the last of both.
