@@ -179,8 +179,9 @@ pub(super) fn reserve_primitives(
     Ok((vertices as usize, triangles as usize, reading))
 }
 
-/// A primitive's texture coordinates, as quatrace's `(u, 1 − v)` (glTF's `v` points down the
-/// image, OBJ's and quatrace's up): the set its material's base colour texture reads, else
+/// A primitive's texture coordinates, as quatrace's `(u, 1 − v)` after the texture's transform
+/// ([`stored_uv`]; glTF's `v` points down the image, OBJ's and quatrace's up): the set its
+/// material's base colour texture reads, else
 /// `TEXCOORD_0` if it has one. A textured primitive without its set is warned about (and sampled
 /// at the texture's corner).
 pub(super) fn primitive_uvs<'a, F: Clone + Fn(gltf::Buffer<'a>) -> Option<&'a [u8]>>(
