@@ -231,9 +231,7 @@ fn draco_depths_agree_with_the_originals_within_the_quantization_bound() {
 /// gltfpack's quantization (`-c`: 14-bit positions; `-cc` more compression, with filters): the
 /// integer positions `q` are placed by the node's scale `s` (`p ≈ t + s q`, `q` rounded), so each
 /// coordinate is off by at most `s/2`, and depths by at most `(s/2)√3 / |n·d|` as for Draco.
-/// Needs `KHR_mesh_quantization` (helper "audit"'s, in parallel): un-ignore once it is merged.
 #[test]
-#[ignore = "needs KHR_mesh_quantization (being added in parallel)"]
 fn quantized_meshopt_depths_agree_within_the_quantization_bound() {
     for file in ["single_meshopt.glb", "single_meshopt_cc.glb"] {
         let (json, _) = read_glb(file);

@@ -27,8 +27,8 @@ const EMPTY_BUFFER: &str = "data:application/octet-stream;base64,";
 
 /// The file's buffers ([`buffers`]) with their compressed geometry decoded: each meshopt view's
 /// bytes decoded into its place in its fallback buffer (which holds none of its own), and each
-/// Draco primitive's attributes and indices pointed at new accessors over a new buffer of its
-/// decoded values.
+/// Draco primitive's attributes and indices pointed at accessors over a new buffer of its decoded
+/// values.
 pub(super) fn decompressed_buffers(
     path: &Path,
     root: &mut json::Root,
@@ -39,6 +39,7 @@ pub(super) fn decompressed_buffers(
 ) -> Result<Buffers, SceneError> {
     let fallbacks = empty_fallbacks(root);
     let compressed = point_views_at_their_streams(path, root, &fallbacks)?;
+    // The Draco streams' views checked to exist before reading the buffers names them.
     draco_primitives(path, root)?;
     let mut out = buffers(path, root, base, blob, inputs, budget)?;
     decode_meshopt(path, root, &mut out, &fallbacks, compressed, budget)?;
@@ -334,7 +335,7 @@ fn decode_draco(
         let stream = stream_bytes(path, &at, &out.bytes[view.buffer.value()], range)?;
         let mesh = decode_draco_stream(path, &at, stream, points, corners / 3, claimed)?;
         let decoded = decoded_bytes(path, &at, &mesh, &attributes)?;
-        budget.release(claimed - decoded.len() as u64);
+        budget.release(claimed.saturating_sub(decoded.len() as u64));
         out.read += decoded.len() as u64;
         add_decoded_primitive(root, m, p, &mesh, &attributes, decoded.len() as u64);
         // Buffer k's bytes are `out.bytes[k]`: the new buffer is the last of both.
@@ -683,6 +684,36 @@ mod tests {
             message.contains("EXT_meshopt_compression.mode"),
             "{message}"
         );
+    }
+
+    /// Unit normals through the OCTAHEDRAL filter (8 bits, 4-byte elements, as gltfpack `-cc`
+    /// writes them) and the vertex codec, then decoded by [`decode_view`]: each back as normalised
+    /// bytes within the filter's precision (a component within 1.5/127; measured: 1.32/127).
+    #[test]
+    fn octahedral_normals_come_back_within_their_precision() {
+        use meshoptimizer_rs::codec::{encode_filter_oct, encode_vertex_buffer, VertexEncoding};
+        let mut workspace = meshoptimizer_rs::Workspace::new(meshoptimizer_rs::Limits::default());
+        let normals: Vec<glam::Vec3> = (0..64)
+            .map(|k| {
+                let (a, b) = (k as f32 * 0.7, k as f32 * 0.31);
+                glam::Vec3::new(a.cos() * b.sin(), b.cos(), a.sin() * b.sin()).normalize()
+            })
+            .collect();
+        let data: Vec<f32> = normals.iter().flat_map(|n| [n.x, n.y, n.z, 0.0]).collect();
+        let filtered = encode_filter_oct(64, 4, 8, &data, &mut workspace).unwrap();
+        let version0 = VertexEncoding::new(0, 0).unwrap();
+        let stream = encode_vertex_buffer(&filtered, 64, 4, version0, &mut workspace).unwrap();
+        let mut decoded = vec![0; 256];
+        let view = meshopt_view("ATTRIBUTES", "OCTAHEDRAL", 64, 4);
+        let path = Path::new("f.glb");
+        decode_view(path, 0, &parent(256, Some(4)), &view, &stream, &mut decoded).unwrap();
+        for (n, bytes) in normals.iter().zip(decoded.chunks_exact(4)) {
+            let back = glam::Vec3::from_array([0, 1, 2].map(|i| f32::from(bytes[i] as i8) / 127.0));
+            assert!(
+                (back - *n).abs().max_element() <= 1.5 / 127.0,
+                "{n} came back {back}"
+            );
+        }
     }
 
     proptest! {

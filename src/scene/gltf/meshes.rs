@@ -240,8 +240,9 @@ fn rest_bytes_per_vertex(primitive: &gltf::Primitive, sets: Option<usize>) -> u6
     (vectors * size_of::<Vec3>() + 4 * sets * (size_of::<u16>() + size_of::<f32>())) as u64
 }
 
-/// A primitive's texture coordinates, as quatrace's `(u, 1 − v)` (glTF's `v` points down the
-/// image, OBJ's and quatrace's up): the set its material's base colour texture reads, else
+/// A primitive's texture coordinates, as quatrace's `(u, 1 − v)` after the texture's transform
+/// ([`stored_uv`]; glTF's `v` points down the image, OBJ's and quatrace's up): the set its
+/// material's base colour texture reads, else
 /// `TEXCOORD_0` if it has one. A textured primitive without its set is warned about (and sampled
 /// at the texture's corner).
 pub(super) fn primitive_uvs(
