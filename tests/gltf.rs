@@ -543,22 +543,11 @@ fn a_toml_mesh_may_be_a_gltf_file() {
     let d = dir.path();
     let glb = gltf_dir().join("hierarchy.glb");
     let direct = Scene::load(&glb).unwrap();
-    let c = &direct.camera;
-    let q = c.orientation.to_xyzw();
-    let toml = format!(
-        "[camera]\nposition = [{:?}, {:?}, {:?}]\nrotation = [{:?}, {:?}, {:?}, {:?}]\n\
-         fov_y_deg = {:?}\n[image]\nwidth = 160\nheight = 120\n\
-         [[mesh]]\nname = \"shot\"\npath = \"{}\"\n[[instance]]\nmesh = \"shot\"\n",
-        c.position.x,
-        c.position.y,
-        c.position.z,
-        q[0],
-        q[1],
-        q[2],
-        q[3],
-        c.fov_y.to_degrees(),
-        glb.display()
-    );
+    let toml = camera_toml(&direct, 160, 120)
+        + &format!(
+            "[[mesh]]\nname = \"shot\"\npath = \"{}\"\n[[instance]]\nmesh = \"shot\"\n",
+            glb.display()
+        );
     fs::write(d.join("baked.toml"), toml).unwrap();
     let baked = Scene::load(&d.join("baked.toml")).unwrap();
     assert_eq!(baked.meshes.len(), 1);

@@ -197,21 +197,9 @@ fn renders_as_its_matrices(dir: &Path, file: &Path) -> usize {
         first += mesh.positions.len() as u32;
     }
     fs::write(dir.join("world.obj"), obj).unwrap();
-    let c = &scene.camera;
-    let q = c.orientation.to_xyzw();
-    let toml = format!(
-        "[camera]\nposition = [{:?}, {:?}, {:?}]\nrotation = [{:?}, {:?}, {:?}, {:?}]\n\
-         fov_y_deg = {:?}\n[[mesh]]\nname = \"world\"\npath = \"world.obj\"\n\
-         [[instance]]\nmesh = \"world\"\n",
-        c.position.x,
-        c.position.y,
-        c.position.z,
-        q[0],
-        q[1],
-        q[2],
-        q[3],
-        c.fov_y.to_degrees()
-    );
+    // The image size is the flags' (SIZE), given to both renders.
+    let toml = camera_toml(&scene, scene.camera.width, scene.camera.height)
+        + "[[mesh]]\nname = \"world\"\npath = \"world.obj\"\n[[instance]]\nmesh = \"world\"\n";
     fs::write(dir.join("world.toml"), toml).unwrap();
     let gltf = file.to_str().unwrap();
     quatrace_ok(

@@ -342,17 +342,24 @@ impl<'a> Walk<'a> {
         at: &str,
     ) -> Result<(), SceneError> {
         if let Some(mesh) = node.mesh() {
-            let (lo, hi) = self.mesh_bounds[mesh.index()];
-            let (lo, hi) = if lo.cmple(hi).all() {
-                instance.world_from_local_box(lo, hi)
+            // A skinned mesh is placed by its joints, its node's transform ignored (glTF 2.0
+            // §3.7.3.3): the identity here, its posed range checked as it is posed (skins.rs).
+            let transform = if node.skin().is_some() {
+                InstanceTransform::default()
             } else {
-                (instance.translation, instance.translation)
+                let (lo, hi) = self.mesh_bounds[mesh.index()];
+                let (lo, hi) = if lo.cmple(hi).all() {
+                    instance.world_from_local_box(lo, hi)
+                } else {
+                    (instance.translation, instance.translation)
+                };
+                self.within_range(at, "places its mesh", lo.abs().max(hi.abs()).max_element())?;
+                instance
             };
-            self.within_range(at, "places its mesh", lo.abs().max(hi.abs()).max_element())?;
             self.reserve::<Instance>(at, "placing its mesh")?;
             self.instances.push(Instance {
                 mesh: mesh.index(),
-                transform: instance,
+                transform,
                 color: None,
                 reflectance: 0.0,
             });
@@ -396,7 +403,8 @@ impl<'a> Walk<'a> {
             self.file,
             at,
             format!(
-                "{what} at coordinates of magnitude {magnitude:e}, beyond the supported                  {MAX_COORDINATE:e} (its world transform, composed down the tree)"
+                "{what} at coordinates of magnitude {magnitude:e}, beyond the supported \
+                 {MAX_COORDINATE:e} (its world transform, composed down the tree)"
             ),
         ))
     }
