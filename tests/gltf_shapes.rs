@@ -264,8 +264,8 @@ fn skins_and_weights_that_do_not_fit_are_errors_naming_the_path() {
                 let output = doc["animations"][0]["samplers"][0]["output"].clone();
                 accessor_count(doc, &output, 5);
             }),
-            "animations[0].channels[0].sampler.output: has 5 values for 24 key times of 2 morph \
-             targets",
+            "animations[0].channels[0].sampler.output: has 5 weights; 24 keys of 2 morph targets \
+             take 48",
         ),
         (
             "shapes.glb",
