@@ -148,18 +148,7 @@ fn render(file: &str) -> Exr {
         "quatrace-compressed-{}-{file}.exr",
         std::process::id()
     ));
-    let file = gltf_dir().join(file);
-    let args = [
-        "render",
-        file.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-    ];
-    quatrace_ok(
-        &gltf_dir(),
-        &[&args[..], &["--width", "160", "--height", "120", "-q"]].concat(),
-    );
-    let exr = read_exr(&out);
+    let exr = render_160x120(&gltf_dir().join(file), &out);
     std::fs::remove_file(&out).unwrap();
     exr
 }

@@ -37,18 +37,7 @@ fn write(dir: &Path, name: &str, doc: &Value) -> PathBuf {
 
 /// `file` rendered at 160 × 120 by its own camera.
 fn render(file: &Path) -> Exr {
-    let out = file.with_extension("exr");
-    let args = [
-        "render",
-        file.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-    ];
-    quatrace_ok(
-        file.parent().unwrap(),
-        &[&args[..], &["--width", "160", "--height", "120", "-q"]].concat(),
-    );
-    read_exr(&out)
+    render_160x120(file, &file.with_extension("exr"))
 }
 
 /// The largest difference between the R, G and B channels of two renders.

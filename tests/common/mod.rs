@@ -197,3 +197,14 @@ pub fn camera_toml(scene: &quatrace::scene::Scene, width: u32, height: u32) -> S
         c.fov_y.to_degrees(),
     )
 }
+
+/// `file` (a scene) rendered at 160 × 120 by its own camera into `out`, read back.
+pub fn render_160x120(file: &Path, out: &Path) -> Exr {
+    let dir = file.parent().unwrap();
+    let (file, out) = (file.to_str().unwrap(), out.to_str().unwrap());
+    let args = [
+        "render", file, "-o", out, "--width", "160", "--height", "120", "-q",
+    ];
+    quatrace_ok(dir, &args);
+    read_exr(Path::new(out))
+}
